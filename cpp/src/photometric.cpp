@@ -1,0 +1,71 @@
+#include "mivs/photometric.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "mivs/image_gradient.hpp"
+#include "mivs/interaction.hpp"
+
+namespace mivs {
+
+PhotometricKernel::PhotometricKernel(const ImageRef& reference,
+                                     const std::optional<RowMatrixXu8>& mask,
+                                     const Intrinsics& camera, Scalar depth, int border)
+    : reference_(reference),
+      pixels_(reference.rows(), reference.cols(), mask ? &*mask : nullptr, std::max(border, kBorder)),
+      camera_(camera),
+      depth_(depth) {
+  if (!(depth > 0.0) || !std::isfinite(depth)) {
+    throw std::invalid_argument("depth: expected a finite value > 0, got " + std::to_string(depth));
+  }
+  if (!(camera.px > 0.0) || !(camera.py > 0.0) || !std::isfinite(camera.px) ||
+      !std::isfinite(camera.py) || !std::isfinite(camera.u0) || !std::isfinite(camera.v0)) {
+    throw std::invalid_argument("camera: focal lengths must be finite and > 0, principal point finite");
+  }
+}
+
+void PhotometricKernel::check_image(const ImageRef& image, const char* name) const {
+  if (image.rows() != reference_.rows() || image.cols() != reference_.cols()) {
+    throw std::invalid_argument(std::string(name) + ": shape differs from the reference's");
+  }
+}
+
+Scalar PhotometricKernel::cost(const ImageRef& image) const {
+  check_image(image, "image");
+  Scalar c = 0.0;
+  for (const Pixel& p : pixels_.pixels()) {
+    const Scalar e = image(p.r, p.c) - reference_(p.r, p.c);
+    c += e * e;
+  }
+  return c;
+}
+
+PhotometricTerms PhotometricKernel::terms(const ImageRef& image, const ImageRef& interaction_image,
+                                          bool with_normal) const {
+  check_image(image, "image");
+  check_image(interaction_image, "interaction_image");
+  PhotometricTerms t;
+  const Scalar inv_z = 1.0 / depth_;
+  const Scalar* g = interaction_image.data();
+  const Eigen::Index stride = interaction_image.outerStride();
+  for (const Pixel& p : pixels_.pixels()) {
+    const Scalar e = image(p.r, p.c) - reference_(p.r, p.c);
+    const PixelGradient d = gradient_at(g, stride, p.r, p.c);
+    const Scalar x = (p.c - camera_.u0) / camera_.px;
+    const Scalar y = (p.r - camera_.v0) / camera_.py;
+    const RowVector6 L = image_jacobian(d.du * camera_.px, d.dv * camera_.py,
+                                        point_interaction(x, y, inv_z));
+    t.cost += e * e;
+    t.rhs += e * L.transpose();
+    if (with_normal) {
+      for (int a = 0; a < 6; ++a) {
+        for (int b = a; b < 6; ++b) t.normal(a, b) += L[a] * L[b];
+      }
+    }
+  }
+  if (with_normal) t.normal.triangularView<Eigen::StrictlyLower>() = t.normal.transpose();
+  return t;
+}
+
+}  // namespace mivs

@@ -1,0 +1,24 @@
+#include "mivs/pixel_set.hpp"
+
+#include <stdexcept>
+
+namespace mivs {
+
+PixelSet::PixelSet(Eigen::Index rows, Eigen::Index cols, const RowMatrixXu8* mask, int border)
+    : rows_(rows), cols_(cols) {
+  if (mask != nullptr && (mask->rows() != rows || mask->cols() != cols)) {
+    throw std::invalid_argument("mask: shape must equal the image shape");
+  }
+  for (Eigen::Index r = border; r < rows - border; ++r) {
+    for (Eigen::Index c = border; c < cols - border; ++c) {
+      if (mask == nullptr || (*mask)(r, c) != 0) {
+        pixels_.push_back({static_cast<int>(r), static_cast<int>(c)});
+      }
+    }
+  }
+  if (pixels_.empty()) {
+    throw std::invalid_argument("mask: no pixel left to compute on (image too small or mask empty)");
+  }
+}
+
+}  // namespace mivs

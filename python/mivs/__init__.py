@@ -1,0 +1,27 @@
+"""mivs: mutual-information visual servoing (Dame & Marchand, IEEE T-RO 2011).
+
+Conventions: camera frame x right, y down, z forward; twists
+v = (vx, vy, vz, wx, wy, wz) in the camera frame; w_T_c <- w_T_c @ expm(v dt).
+"""
+
+from . import _core
+from .camera import CameraIntrinsics
+from .geometry import expm_twist, pose_error, pose_from_offset
+from .mi import MIServo, mutual_information, mutual_information_256, prefilter
+from .photometric import PhotometricServo
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CameraIntrinsics",
+    "MIServo",
+    "PhotometricServo",
+    "__version__",
+    "_core",
+    "expm_twist",
+    "mutual_information",
+    "mutual_information_256",
+    "pose_error",
+    "pose_from_offset",
+    "prefilter",
+]

@@ -1,0 +1,84 @@
+"""Argument checks shared by the public functions: each error names its argument."""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+from .camera import CameraIntrinsics
+
+MAX_INTENSITY = 255.0
+
+
+def as_image(array, name: str) -> np.ndarray:
+    """A C-contiguous float64 copy-or-view of a 2-D intensity image in [0, 255].
+
+    Out-of-range intensities raise rather than being clipped: a value outside
+    [0, 255] means the caller's image is not what the kernel's binning assumes.
+    """
+    arr = np.asarray(array)
+    if arr.dtype == np.bool_ or not (
+        np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
+    ):
+        raise TypeError(f"{name}: expected an integer or floating array, got dtype {arr.dtype}")
+    if arr.ndim != 2:
+        raise ValueError(f"{name}: expected a 2-D (H, W) array, got shape {arr.shape}")
+    if arr.size == 0:
+        raise ValueError(f"{name}: must not be empty, got shape {arr.shape}")
+    out = np.ascontiguousarray(arr, dtype=np.float64)
+    if not np.isfinite(out).all():
+        raise ValueError(f"{name}: contains NaN or inf")
+    lo, hi = float(out.min()), float(out.max())
+    if lo < 0.0 or hi > MAX_INTENSITY:
+        raise ValueError(f"{name}: intensities must lie in [0, 255], got [{lo:g}, {hi:g}]")
+    return out
+
+
+def as_mask(mask, shape: tuple[int, int], name: str = "mask") -> np.ndarray | None:
+    """None, or a uint8 (0/1) array of the image shape."""
+    if mask is None:
+        return None
+    arr = np.asarray(mask)
+    if arr.shape != tuple(shape):
+        raise ValueError(f"{name}: expected shape {tuple(shape)}, got {arr.shape}")
+    if not (arr.dtype == np.bool_ or np.issubdtype(arr.dtype, np.number)):
+        raise TypeError(f"{name}: expected a boolean array, got dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.floating) and not np.isfinite(arr).all():
+        raise ValueError(f"{name}: contains NaN or inf")
+    return np.ascontiguousarray(arr != 0, dtype=np.uint8)
+
+
+def same_shape(image: np.ndarray, reference: np.ndarray, name: str = "image") -> None:
+    if image.shape != reference.shape:
+        raise ValueError(f"{name}: shape {image.shape} differs from the reference's {reference.shape}")
+
+
+def as_bins(bins) -> int:
+    if isinstance(bins, bool) or not isinstance(bins, numbers.Integral):
+        raise ValueError(f"bins: expected an integer in [4, 256], got {bins!r}")
+    if not 4 <= int(bins) <= 256:
+        raise ValueError(f"bins: expected an integer in [4, 256], got {bins}")
+    return int(bins)
+
+
+def as_positive(value, name: str) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a positive number, got {value!r}") from None
+    if not np.isfinite(out) or out <= 0.0:
+        raise ValueError(f"{name}: expected a finite value > 0, got {value}")
+    return out
+
+
+def as_camera(camera) -> CameraIntrinsics:
+    if not isinstance(camera, CameraIntrinsics):
+        raise TypeError(f"camera: expected a CameraIntrinsics, got {type(camera).__name__}")
+    return camera
+
+
+def as_choice(value, name: str, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise ValueError(f"{name}: expected one of {', '.join(map(repr, choices))}, got {value!r}")
+    return value

@@ -1,0 +1,66 @@
+"""Pinhole camera intrinsics (see cpp/include/mivs/types.hpp for the conventions)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["CameraIntrinsics"]
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics in pixels.
+
+    Parameters
+    ----------
+    px, py : float
+        Focal length divided by the pixel width and height (> 0).
+    u0, v0 : float
+        Principal point: column and row, with (0, 0) the centre of the top-left pixel.
+
+    Raises
+    ------
+    ValueError
+        If a value is not finite or a focal length is not positive.
+    """
+
+    px: float
+    py: float
+    u0: float
+    v0: float
+
+    def __post_init__(self) -> None:
+        for name in ("px", "py", "u0", "v0"):
+            value = getattr(self, name)
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                raise ValueError(f"{name}: expected a real number, got {value!r}") from None
+            if not math.isfinite(value):
+                raise ValueError(f"{name}: expected a finite value, got {value}")
+            object.__setattr__(self, name, value)
+        if self.px <= 0 or self.py <= 0:
+            raise ValueError(f"px, py: focal lengths must be > 0, got {self.px}, {self.py}")
+
+    @classmethod
+    def from_fovy(cls, fovy_deg: float, width: int, height: int) -> CameraIntrinsics:
+        """Square pixels, vertical field of view ``fovy_deg``, principal point at the centre.
+
+        This is MuJoCo's camera model: py = (height / 2) / tan(fovy / 2),
+        u0 = (width - 1) / 2, v0 = (height - 1) / 2.
+        """
+        fovy = float(fovy_deg)
+        if not 0.0 < fovy < 180.0:
+            raise ValueError(f"fovy_deg: expected a value in (0, 180), got {fovy_deg}")
+        if int(width) < 1 or int(height) < 1:
+            raise ValueError(f"width, height: expected positive sizes, got {width}, {height}")
+        f = 0.5 * int(height) / math.tan(math.radians(fovy) / 2.0)
+        return cls(f, f, (int(width) - 1) / 2.0, (int(height) - 1) / 2.0)
+
+    @property
+    def K(self) -> np.ndarray:  # noqa: N802 - the usual name of the calibration matrix
+        """The 3x3 calibration matrix."""
+        return np.array([[self.px, 0.0, self.u0], [0.0, self.py, self.v0], [0.0, 0.0, 1.0]])

@@ -1,0 +1,61 @@
+"""Rigid-body helpers: the twist exponential and pose errors (4x4 ``a_T_b`` arrays)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["expm_twist", "pose_error", "pose_from_offset", "rotation_angle_deg"]
+
+_SMALL_ANGLE = 1e-9
+
+
+def _hat(w: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def expm_twist(v) -> np.ndarray:
+    """expm of the twist v = (vx, vy, vz, wx, wy, wz) as a 4x4 transform.
+
+    A camera moving with v for dt goes to ``w_T_c @ expm_twist(v * dt)``.
+    """
+    v = np.asarray(v, dtype=float).reshape(6)
+    w = v[3:]
+    th = float(np.linalg.norm(w))
+    k = _hat(w)
+    if th < _SMALL_ANGLE:
+        r = np.eye(3) + k
+        vm = np.eye(3) + 0.5 * k
+    else:
+        a = np.sin(th) / th
+        b = (1.0 - np.cos(th)) / th**2
+        c = (th - np.sin(th)) / th**3
+        r = np.eye(3) + a * k + b * k @ k
+        vm = np.eye(3) + b * k + c * k @ k
+    t = np.eye(4)
+    t[:3, :3] = r
+    t[:3, 3] = vm @ v[:3]
+    return t
+
+
+def rotation_angle_deg(r: np.ndarray) -> float:
+    """Angle of a rotation matrix, degrees."""
+    c = np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)
+    return float(np.degrees(np.arccos(c)))
+
+
+def pose_error(w_T_c: np.ndarray, w_T_cd: np.ndarray) -> tuple[float, float]:
+    """(translation norm in m, rotation angle in deg) between current and desired pose."""
+    cd_T_c = np.linalg.inv(w_T_cd) @ w_T_c
+    return float(np.linalg.norm(cd_T_c[:3, 3])), rotation_angle_deg(cd_T_c[:3, :3])
+
+
+def pose_from_offset(w_T_cd: np.ndarray, offset) -> np.ndarray:
+    """Pose at ``offset`` = (tx, ty, tz, rx, ry, rz) from the desired one, in its frame.
+
+    Translations in metres, rotations in degrees (a rotation vector), applied as
+    w_T_c = w_T_cd @ [R(r), t].
+    """
+    o = np.asarray(offset, dtype=float).reshape(6)
+    t = expm_twist(np.concatenate([np.zeros(3), np.radians(o[3:])]))
+    t[:3, 3] = o[:3]
+    return w_T_cd @ t

@@ -1,0 +1,264 @@
+"""Mutual information between images and the MI-based control law [DM11].
+
+The C++ kernel (``mivs._core``) does the mathematics; this module validates
+arguments, applies the Gaussian prefilter with OpenCV and solves the 6x6
+systems of the control laws.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from . import _core
+from ._validate import (
+    as_bins,
+    as_camera,
+    as_choice,
+    as_image,
+    as_mask,
+    as_positive,
+    same_shape,
+)
+from .camera import CameraIntrinsics
+
+__all__ = [
+    "PREFILTER_SIGMA",
+    "PREFILTER_SIZE",
+    "MIServo",
+    "mutual_information",
+    "mutual_information_256",
+    "prefilter",
+]
+
+#: Side of the Gaussian prefilter kernel, pixels [DM11, Sec. III-B-2].
+PREFILTER_SIZE = 5
+#: Standard deviation of the prefilter, pixels (the paper gives the size only).
+PREFILTER_SIGMA = 1.0
+#: Relative size below which an eigenvalue of H* counts as zero.
+HESSIAN_RANK_TOLERANCE = 1e-9
+
+
+def prefilter(image: np.ndarray) -> np.ndarray:
+    """5x5 Gaussian filter (sigma 1 px, replicated border) of a float64 image."""
+    return cv2.GaussianBlur(
+        image,
+        (PREFILTER_SIZE, PREFILTER_SIZE),
+        sigmaX=PREFILTER_SIGMA,
+        sigmaY=PREFILTER_SIGMA,
+        borderType=cv2.BORDER_REPLICATE,
+    )
+
+
+def mutual_information(image, reference, bins=8, prefilter=True, mask=None) -> float:
+    """MI between two images with cubic B-spline Parzen windows [DM11, eqs. (10)-(13)].
+
+    Parameters
+    ----------
+    image, reference : array_like, shape (H, W)
+        Intensities in [0, 255] (any integer or float dtype).
+    bins : int
+        Number of histogram bins Nc in [4, 256] (paper: 8).
+    prefilter : bool
+        Apply the 5x5 Gaussian prefilter to both images first (Sec. III-B-2).
+    mask : array_like of bool, shape (H, W), optional
+        Pixels to use; all by default.
+
+    Returns
+    -------
+    float
+        MI in nats, computed over every (masked) pixel.
+
+    Raises
+    ------
+    ValueError
+        Wrong shapes, empty images, non-finite or out-of-range intensities, bad ``bins``.
+    """
+    img = as_image(image, "image")
+    ref = as_image(reference, "reference")
+    same_shape(img, ref)
+    n_bins = as_bins(bins)
+    m = as_mask(mask, img.shape)
+    if prefilter:
+        img, ref = _prefilter(img), _prefilter(ref)
+    kernel = _core.MIKernel(ref, m, px=1.0, py=1.0, u0=0.0, v0=0.0, depth=1.0, bins=n_bins, border=0)
+    return kernel.value(img)
+
+
+def mutual_information_256(image, reference) -> float:
+    """The original hard-binned MI on 256 levels (Kronecker window) [DM11, Sec. III-A].
+
+    Intensities are rounded to the nearest integer level; no prefilter.
+    """
+    img = as_image(image, "image")
+    ref = as_image(reference, "reference")
+    same_shape(img, ref)
+    return _core.mutual_information_256(img, ref)
+
+
+_prefilter = prefilter  # the name `prefilter` is also a keyword argument above
+
+
+class MIServo:
+    """MI-based visual servoing towards a reference image [DM11, Sec. IV].
+
+    Parameters
+    ----------
+    reference : array_like, shape (H, W)
+        The desired image I*, intensities in [0, 255].
+    camera : CameraIntrinsics
+        Intrinsics of the camera that took it.
+    depth : float
+        The constant scene depth Z used in every interaction matrix (m).
+    bins : int
+        Histogram bins Nc (paper: 8).
+    prefilter : bool
+        5x5 Gaussian prefilter on both images (paper: on).
+    hessian : {"desired", "current", "approx", "none"}
+        Control law: "desired" is eq. (21), v = -gain H*^-1 L_MI^T with H* the full
+        Hessian at I = I*, computed once (the paper's method); "current" is eq. (15)
+        with the full Hessian of the current image; "approx" uses the current
+        eq. (22) Hessian (kept to show that it fails, Appendix); "none" is plain
+        gradient ascent, v = gain L_MI^T / ||H*||_2.
+    gain : float
+        lambda > 0 of the control law (1/s).
+    mask : array_like of bool, shape (H, W), optional
+        Pixels to use, fixed for the reference.
+    debias : bool
+        Regulate L_MI(I) - L_MI(I*) to zero instead of L_MI(I) (an addition to
+        the paper, off by default). With Nc = 8 Parzen bins the MI computed over
+        a fixed pixel window is not stationary at I = I*: scene content entering
+        and leaving the window at the image border moves its maximum away from
+        the desired pose (about 0.1 to 1 mm at 1 m here, see the README).
+        Subtracting the gradient at the desired image, computed once, makes the
+        desired pose the fixed point of the law.
+
+    Raises
+    ------
+    ValueError
+        Bad arguments, or a reference with too little texture for H* to be
+        negative definite (e.g. a constant image or a single stripe).
+
+    Notes
+    -----
+    Derivatives are taken with respect to the camera twist v = (v, w) in the
+    camera frame, with the pose update w_T_c <- w_T_c expm(v dt); pixels within
+    one pixel of the edge are left out (central differences).
+    """
+
+    HESSIANS = ("desired", "current", "approx", "none")
+
+    def __init__(
+        self,
+        reference,
+        camera: CameraIntrinsics,
+        depth: float = 1.0,
+        bins: int = 8,
+        prefilter: bool = True,
+        hessian: str = "desired",
+        gain: float = 1.0,
+        *,
+        mask=None,
+        debias: bool = False,
+    ) -> None:
+        ref = as_image(reference, "reference")
+        self.debias = bool(debias)
+        self.camera = as_camera(camera)
+        self.depth = as_positive(depth, "depth")
+        self.bins = as_bins(bins)
+        self.prefilter = bool(prefilter)
+        self.hessian_law = as_choice(hessian, "hessian", self.HESSIANS)
+        self.gain = as_positive(gain, "gain")
+        self.shape = ref.shape
+        if min(ref.shape) < 3:
+            raise ValueError(f"reference: needs at least 3x3 pixels, got shape {ref.shape}")
+        mask_u8 = as_mask(mask, ref.shape)
+        # Pixels whose prefiltered value depends on the replicated border do not
+        # move with the scene; they are left out with those lacking a central difference.
+        self.border = 1 + (PREFILTER_SIZE // 2 if self.prefilter else 0)
+        self.reference = self._filter(ref)
+        c = self.camera
+        self._kernel = _core.MIKernel(
+            self.reference, mask_u8, px=c.px, py=c.py, u0=c.u0, v0=c.v0, depth=self.depth,
+            bins=self.bins, border=self.border,
+        )
+        h_star = self._kernel.derivatives(self.reference, kind="full").hessian
+        self._h_star = 0.5 * (h_star + h_star.T)
+        eig = np.linalg.eigvalsh(self._h_star)
+        if not (np.isfinite(eig).all() and eig[-1] < -HESSIAN_RANK_TOLERANCE * abs(eig[0])):
+            raise ValueError(
+                "reference: too little texture, the Hessian H* at the desired image is not "
+                f"negative definite (eigenvalues {np.array2string(eig, precision=3)})"
+            )
+        self._h_star.setflags(write=False)
+        self._g_star = self._kernel.derivatives(self.reference, kind="none").gradient
+        self._g_star.setflags(write=False)
+
+    # -- measurements ---------------------------------------------------------------
+
+    def mutual_information(self, image) -> float:
+        """MI(I, I*) over the servo's pixels."""
+        return self._kernel.value(self._prepare(image))
+
+    def gradient(self, image) -> np.ndarray:
+        """L_MI^T = dMI/dv, shape (6,) [DM11, eq. (16)]."""
+        return self._kernel.derivatives(self._prepare(image), kind="none").gradient
+
+    def hessian(self, image, kind: str = "full") -> np.ndarray:
+        """d2MI/dv2, shape (6, 6): "full" (exact, eqs. 17-20) or "approx" (eq. 22)."""
+        as_choice(kind, "kind", ("full", "approx"))
+        return self._kernel.derivatives(self._prepare(image), kind=kind).hessian
+
+    @property
+    def hessian_at_desired(self) -> np.ndarray:
+        """H*, the full Hessian at I = I*, computed once (read-only)."""
+        return self._h_star
+
+    @property
+    def gradient_at_desired(self) -> np.ndarray:
+        """L_MI^T at I = I* (read-only): not zero, see ``debias``."""
+        return self._g_star
+
+    @property
+    def pixel_count(self) -> int:
+        return self._kernel.pixel_count
+
+    # -- control law ----------------------------------------------------------------
+
+    def velocity(self, image) -> np.ndarray:
+        """Camera twist (vx, vy, vz, wx, wy, wz) from the current image, shape (6,).
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            With ``hessian="current"`` or ``"approx"``, when that Hessian is singular.
+        """
+        img = self._prepare(image)
+        law = self.hessian_law
+        kind = {"current": "full", "approx": "approx"}.get(law, "none")
+        d = self._kernel.derivatives(img, kind=kind)
+        g = d.gradient - self._g_star if self.debias else d.gradient
+        if law == "none":
+            return self.gain * g / np.linalg.norm(self._h_star, 2)
+        h = self._h_star if law == "desired" else d.hessian
+        v = -self.gain * np.linalg.solve(h, g)
+        if not np.isfinite(v).all():
+            raise np.linalg.LinAlgError(f"the {law} Hessian is singular at this image")
+        return v
+
+    # -- helpers --------------------------------------------------------------------
+
+    def _filter(self, image: np.ndarray) -> np.ndarray:
+        return _prefilter(image) if self.prefilter else image
+
+    def _prepare(self, image) -> np.ndarray:
+        img = as_image(image, "image")
+        same_shape(img, self.reference)
+        return self._filter(img)
+
+    def __repr__(self) -> str:
+        return (
+            f"MIServo(shape={self.shape}, bins={self.bins}, depth={self.depth}, "
+            f"prefilter={self.prefilter}, hessian={self.hessian_law!r}, gain={self.gain}, "
+            f"debias={self.debias})"
+        )

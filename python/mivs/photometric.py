@@ -1,0 +1,101 @@
+"""Photometric (SSD) visual servoing, the baseline of [CM11] [DM11, eq. (4)]."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _core
+from ._validate import as_camera, as_choice, as_image, as_mask, as_positive, same_shape
+from .camera import CameraIntrinsics
+from .mi import prefilter as _prefilter
+
+__all__ = ["PhotometricServo"]
+
+
+class PhotometricServo:
+    """Levenberg-Marquardt photometric servoing on the SSD between images.
+
+    v = -gain (H + mu diag(H))^-1 L_I^T (I - I*), H = L_I^T L_I, with
+    L_I = -nabla I L_x (constant depth). The 6x6 normal equations are solved;
+    no N x 6 pseudo-inverse is formed.
+
+    Parameters
+    ----------
+    reference : array_like, shape (H, W)
+        Desired image I* in [0, 255].
+    camera : CameraIntrinsics
+    depth : float
+        Constant depth Z of the interaction matrix (m).
+    gain : float
+        lambda > 0.
+    mu : float
+        Levenberg-Marquardt damping >= 0.
+    interaction : {"desired", "current"}
+        Build L_I (and H) from the reference's gradients, once, or from the
+        current image's at every call.
+    prefilter : bool
+        Apply the MI prefilter to both images (off in [CM11]).
+    mask : array_like of bool, optional
+        Pixels to use.
+    """
+
+    INTERACTIONS = ("desired", "current")
+
+    def __init__(
+        self,
+        reference,
+        camera: CameraIntrinsics,
+        depth: float = 1.0,
+        gain: float = 1.0,
+        mu: float = 0.01,
+        interaction: str = "desired",
+        *,
+        prefilter: bool = False,
+        mask=None,
+    ) -> None:
+        ref = as_image(reference, "reference")
+        if min(ref.shape) < 3:
+            raise ValueError(f"reference: needs at least 3x3 pixels, got shape {ref.shape}")
+        self.camera = as_camera(camera)
+        self.depth = as_positive(depth, "depth")
+        self.gain = as_positive(gain, "gain")
+        mu = float(mu)
+        if not np.isfinite(mu) or mu < 0:
+            raise ValueError(f"mu: expected a finite value >= 0, got {mu}")
+        self.mu = mu
+        self.interaction = as_choice(interaction, "interaction", self.INTERACTIONS)
+        self.prefilter = bool(prefilter)
+        self.reference = _prefilter(ref) if self.prefilter else ref
+        c = self.camera
+        self._kernel = _core.PhotometricKernel(
+            self.reference, as_mask(mask, ref.shape), px=c.px, py=c.py, u0=c.u0, v0=c.v0,
+            depth=self.depth,
+        )
+        _, _, h_star = self._kernel.terms(self.reference, self.reference, with_normal=True)
+        eig = np.linalg.eigvalsh(h_star)
+        if not eig[0] > 1e-9 * eig[-1]:
+            raise ValueError("reference: too little texture, L_I^T L_I at the desired image is singular")
+        self._h_star = h_star
+
+    def cost(self, image) -> float:
+        """SSD: sum over the servo's pixels of (I - I*)^2."""
+        return self._kernel.cost(self._prepare(image))
+
+    def velocity(self, image) -> np.ndarray:
+        """Camera twist (6,) of the Levenberg-Marquardt law."""
+        img = self._prepare(image)
+        if self.interaction == "desired":
+            _, rhs, _ = self._kernel.terms(img, self.reference, with_normal=False)
+            h = self._h_star
+        else:
+            _, rhs, h = self._kernel.terms(img, img, with_normal=True)
+        a = h + self.mu * np.diag(np.diag(h))
+        v = -self.gain * np.linalg.solve(a, rhs)
+        if not np.isfinite(v).all():
+            raise np.linalg.LinAlgError("the photometric normal equations are singular at this image")
+        return v
+
+    def _prepare(self, image) -> np.ndarray:
+        img = as_image(image, "image")
+        same_shape(img, self.reference)
+        return _prefilter(img) if self.prefilter else img

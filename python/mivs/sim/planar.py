@@ -1,0 +1,96 @@
+"""A camera over a textured plane, rendered by homography with OpenCV.
+
+World frame: the plane is z = 0, the texture centred on the origin with its
+columns along +x and its top edge towards +y (seen unmirrored from above).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .._validate import as_image, as_positive
+from ..camera import CameraIntrinsics
+
+__all__ = ["PlanarScene", "fronto_parallel_pose"]
+
+#: Camera-to-world rotation of a camera looking straight down at the plane
+#: (x_c = +x_w, y_c = -y_w, z_c = -z_w): the texture appears unmirrored.
+R_DOWN = np.diag([1.0, -1.0, -1.0])
+
+
+def fronto_parallel_pose(height: float, x: float = 0.0, y: float = 0.0) -> np.ndarray:
+    """w_T_c of a camera looking straight down at the plane from ``height`` m."""
+    t = np.eye(4)
+    t[:3, :3] = R_DOWN
+    t[:3, 3] = (x, y, as_positive(height, "height"))
+    return t
+
+
+class PlanarScene:
+    """Renders what a pinhole camera sees of a textured plane.
+
+    Parameters
+    ----------
+    texture : array_like, shape (Ht, Wt)
+        Grey-level texture in [0, 255].
+    width_m : float
+        Metric width of the texture on the plane (its height follows, square texels).
+    camera : CameraIntrinsics
+    size : (width, height)
+        Image size in pixels.
+    interpolation : int
+        OpenCV interpolation flag (bilinear by default).
+    """
+
+    def __init__(
+        self,
+        texture,
+        width_m: float,
+        camera: CameraIntrinsics,
+        size: tuple[int, int] = (320, 240),
+        interpolation: int = cv2.INTER_LINEAR,
+    ) -> None:
+        self.texture = as_image(texture, "texture")
+        self.width_m = as_positive(width_m, "width_m")
+        self.camera = camera
+        self.size = (int(size[0]), int(size[1]))
+        self.interpolation = interpolation
+        ht, wt = self.texture.shape
+        self.height_m = self.width_m * ht / wt
+        # plane (x, y, 1) -> texture pixel (column, row)
+        self._a = np.array(
+            [
+                [wt / self.width_m, 0.0, wt / 2.0 - 0.5],
+                [0.0, -ht / self.height_m, ht / 2.0 - 0.5],
+                [0.0, 0.0, 1.0],
+            ]
+        )
+        self._ones = np.ones_like(self.texture)
+
+    def homography(self, w_T_c: np.ndarray) -> np.ndarray:
+        """3x3 map from image pixels to texture pixels for the camera pose w_T_c."""
+        r, c = w_T_c[:3, :3], w_T_c[:3, 3]
+        m = r @ np.linalg.inv(self.camera.K)  # pixel -> world ray direction
+        # ray c + lam d meets z = 0 at (c_xy d_z - c_z d_xy) / d_z
+        b = np.array([[-c[2], 0.0, c[0]], [0.0, -c[2], c[1]], [0.0, 0.0, 1.0]])
+        return self._a @ b @ m
+
+    def render(self, w_T_c: np.ndarray, with_mask: bool = False):
+        """Grey image (H, W) float64 in [0, 255]; with ``with_mask`` also the bool
+        mask of pixels that see the texture (others are 0)."""
+        h = self.homography(w_T_c)
+        flags = self.interpolation | cv2.WARP_INVERSE_MAP
+        img = cv2.warpPerspective(self.texture, h, self.size, flags=flags,
+                                  borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        img = np.clip(img.astype(np.float64), 0.0, 255.0)
+        if not with_mask:
+            return img
+        inside = cv2.warpPerspective(self._ones, h, self.size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0) > 0.5
+        # pixels whose ray points away from the plane see nothing
+        w, hgt = self.size
+        u, v = np.meshgrid(np.arange(w), np.arange(hgt))
+        d = (w_T_c[:3, :3] @ np.linalg.inv(self.camera.K))[2] @ np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
+        toward = (d.reshape(hgt, w) * -np.sign(w_T_c[2, 3])) > 0
+        return img, inside & toward

@@ -1,0 +1,39 @@
+"""The small real textures shipped with the package (see data/ATTRIBUTION.md)."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+__all__ = ["TEXTURES", "load_image", "load_texture"]
+
+#: Names of the shipped textures.
+TEXTURES = ("camera", "coffee", "astronaut")
+
+
+def load_image(path) -> np.ndarray:
+    """A grey-level uint8 image from a file (colour images are converted).
+
+    Raises
+    ------
+    ValueError
+        If the file does not exist or is not an image OpenCV can read.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"texture: no such file: {p}")
+    img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        raise ValueError(f"texture: not a readable image file: {p}")
+    return img
+
+
+def load_texture(name: str = "camera") -> np.ndarray:
+    """One of the shipped textures by name (see ``TEXTURES``), as uint8 (H, W)."""
+    if name not in TEXTURES:
+        raise ValueError(f"name: expected one of {', '.join(TEXTURES)}, got {name!r}")
+    with resources.as_file(resources.files("mivs") / "data" / f"{name}.png") as p:
+        return load_image(p)

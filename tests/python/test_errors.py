@@ -1,0 +1,144 @@
+"""Bad input: a ValueError (or TypeError) that names the argument, never a crash."""
+
+import numpy as np
+import pytest
+
+import mivs
+from conftest import smooth_random_image
+
+
+@pytest.fixture
+def images(rng):
+    return smooth_random_image(rng, (24, 32)), smooth_random_image(rng, (24, 32))
+
+
+@pytest.fixture
+def cam():
+    return mivs.CameraIntrinsics.from_fovy(60, 32, 24)
+
+
+@pytest.mark.parametrize(
+    ("image", "match"),
+    [
+        (np.zeros(10), "2-D"),
+        (np.zeros((2, 3, 4)), "2-D"),
+        (np.zeros((0, 5)), "empty"),
+        (np.full((24, 32), np.nan), "NaN"),
+        (np.full((24, 32), np.inf), "NaN or inf"),
+        (np.full((24, 32), 300.0), r"\[0, 255\]"),
+        (np.full((24, 32), -1.0), r"\[0, 255\]"),
+    ],
+)
+def test_bad_images(images, image, match):
+    _, ref = images
+    with pytest.raises(ValueError, match="image: .*" + match):
+        mivs.mutual_information(image, ref if image.shape == ref.shape else image)
+
+
+def test_bad_dtypes(images):
+    a, b = images
+    with pytest.raises(TypeError, match="image"):
+        mivs.mutual_information(a > 100, b)
+    with pytest.raises(TypeError, match="image"):
+        mivs.mutual_information(a.astype(complex), b)
+
+
+def test_shape_mismatch(images):
+    a, b = images
+    with pytest.raises(ValueError, match="image: shape"):
+        mivs.mutual_information(a[:, :-1], b)
+    with pytest.raises(ValueError, match="mask: expected shape"):
+        mivs.mutual_information(a, b, mask=np.ones((3, 3), bool))
+
+
+def test_empty_mask(images):
+    a, b = images
+    with pytest.raises(ValueError, match="mask: no pixel"):
+        mivs.mutual_information(a, b, mask=np.zeros(a.shape, bool))
+
+
+@pytest.mark.parametrize("bins", [3, 257, 0, -8, 8.0, True, "8"])
+def test_bins_out_of_range(images, bins):
+    a, b = images
+    with pytest.raises(ValueError, match="bins"):
+        mivs.mutual_information(a, b, bins=bins)
+
+
+@pytest.mark.parametrize(("px", "py"), [(0.0, 1.0), (1.0, -2.0), (np.nan, 1.0), (np.inf, 1.0)])
+def test_bad_intrinsics(px, py):
+    with pytest.raises(ValueError, match="px"):
+        mivs.CameraIntrinsics(px, py, 0.0, 0.0)
+
+
+def test_bad_fovy():
+    with pytest.raises(ValueError, match="fovy_deg"):
+        mivs.CameraIntrinsics.from_fovy(0.0, 320, 240)
+    with pytest.raises(ValueError, match="width, height"):
+        mivs.CameraIntrinsics.from_fovy(60.0, 0, 240)
+
+
+@pytest.mark.parametrize("depth", [0.0, -1.0, np.nan, np.inf, "far"])
+def test_bad_depth(images, cam, depth):
+    _, ref = images
+    with pytest.raises(ValueError, match="depth"):
+        mivs.MIServo(ref, cam, depth=depth)
+    with pytest.raises(ValueError, match="depth"):
+        mivs.PhotometricServo(ref, cam, depth=depth)
+
+
+def test_unknown_options(images, cam):
+    a, ref = images
+    with pytest.raises(ValueError, match="hessian: expected one of"):
+        mivs.MIServo(ref, cam, hessian="newton")
+    with pytest.raises(ValueError, match="kind: expected one of"):
+        mivs.MIServo(ref, cam).hessian(a, kind="exact")
+    with pytest.raises(ValueError, match="interaction: expected one of"):
+        mivs.PhotometricServo(ref, cam, interaction="both")
+    with pytest.raises(ValueError, match="gain"):
+        mivs.MIServo(ref, cam, gain=0.0)
+    with pytest.raises(ValueError, match="mu"):
+        mivs.PhotometricServo(ref, cam, mu=-1.0)
+    with pytest.raises(TypeError, match="camera"):
+        mivs.MIServo(ref, (100, 100, 16, 12))
+
+
+@pytest.mark.parametrize(
+    "reference",
+    [np.full((24, 32), 128.0), np.tile(np.where(np.arange(32) < 16, 50.0, 200.0), (24, 1))],
+    ids=["constant", "single-edge"],
+)
+def test_textureless_reference_is_refused_at_construction(cam, reference):
+    with pytest.raises(ValueError, match="reference: too little texture"):
+        mivs.MIServo(reference, cam)
+    with pytest.raises(ValueError, match="reference: too little texture"):
+        mivs.PhotometricServo(reference, cam)
+
+
+def test_tiny_reference(cam):
+    with pytest.raises(ValueError, match="at least 3x3"):
+        mivs.MIServo(np.zeros((2, 2)), cam)
+
+
+def test_wrong_image_shape_at_servo_time(images, cam):
+    a, ref = images
+    servo = mivs.MIServo(ref, cam)
+    with pytest.raises(ValueError, match="image: shape"):
+        servo.velocity(a[:-1])
+
+
+def test_results_are_bit_identical_across_calls(images, cam):
+    a, ref = images
+    servo = mivs.MIServo(ref, cam)
+    first = (servo.velocity(a), servo.hessian(a), servo.mutual_information(a))
+    for _ in range(3):
+        again = (servo.velocity(a), servo.hessian(a), servo.mutual_information(a))
+        for x, y in zip(first, again):
+            assert np.array_equal(x, y)
+
+
+def test_uint8_and_float_inputs_agree(images, cam):
+    a, ref = images
+    a8, ref8 = a.round().astype(np.uint8), ref.round().astype(np.uint8)
+    assert mivs.mutual_information(a8, ref8) == mivs.mutual_information(a8.astype(float), ref8.astype(float))
+    f32 = mivs.mutual_information(a8.astype(np.float32), ref8)
+    assert f32 == mivs.mutual_information(a8, ref8)
