@@ -19,7 +19,8 @@ void check_bins(int n_bins) {
 }
 
 /// Adds c * u^T u to the upper triangle of h.
-inline void add_outer_upper(Matrix6& h, Scalar c, const RowVector6& u) {
+template <class Vec>
+inline void add_outer_upper(Matrix6& h, Scalar c, const Vec& u) {
   for (int a = 0; a < 6; ++a) {
     const Scalar ca = c * u[a];
     for (int b = a; b < 6; ++b) h(a, b) += ca * u[b];
@@ -31,10 +32,14 @@ inline void symmetrise_from_upper(Matrix6& h) {
 }
 
 /// The chain rule shared by every image model. `Source` provides, for the
-/// pixel k < size(): image(k), reference(k) (raw intensities), jacobian(k)
-/// (dI_k/dv, raw units) and add_second_order(k, c, h) (h += c d2I_k/dv2).
+/// pixel k < size(): image(k) (raw intensity), the reference's precomputed
+/// bins `bins` (ReferenceBins), jacobian(k, out) (dI_k/dv, raw units, into a
+/// plain array: Eigen temporaries in this loop cost store-forwarding stalls) and
+/// add_second_order(k, w, J, c, h) (h += w J^T J + c d2I_k/dv2, upper triangle,
+/// J = dIbar_k/dv).
 template <class Source>
-MIDerivatives mi_chain(const Source& src, int n_bins, HessianKind kind, bool with_gradient) {
+MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins, HessianKind kind,
+                       bool with_gradient) {
   const Scalar scale = n_bins / kMaxIntensity;  // eq. (12)
   const Eigen::Index n = src.size();
   MIDerivatives out;
@@ -42,8 +47,8 @@ MIDerivatives mi_chain(const Source& src, int n_bins, HessianKind kind, bool wit
   // Joint histogram, eq. (13).
   JointHistogram h(n_bins);
   for (Eigen::Index k = 0; k < n; ++k) {
-    h.accumulate(bin_weights(src.image(k) * scale, n_bins),
-                 bin_weights(src.reference(k) * scale, n_bins));
+    const BinPosition a = bin_position(src.image(k) * scale, n_bins);
+    h.accumulate(a.first, parzen_weights(a.t), bins.first[k], bins.w[k]);
   }
   h.normalise(static_cast<Scalar>(n));
   out.value = mutual_information(h);
@@ -51,37 +56,41 @@ MIDerivatives mi_chain(const Source& src, int n_bins, HessianKind kind, bool wit
 
   const std::vector<Scalar> g = log_ratio_table(h);
   const bool with_hessian = kind != HessianKind::kNone;
+  const bool full = kind == HessianKind::kFull;
   std::vector<RowVector6> dp(with_hessian ? h.joint.size() : 0, RowVector6::Zero());
-  RowVector6 grad = RowVector6::Zero();
+  Scalar grad[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
   Matrix6 second = Matrix6::Zero();  // sum_k (w_k J^T J + s_k K_k), upper triangle
 
   for (Eigen::Index k = 0; k < n; ++k) {
-    const BinWeights wa = bin_weights(src.image(k) * scale, n_bins);
-    const BinWeights wb = bin_weights(src.reference(k) * scale, n_bins);
-    // s_k and w_k: the 4x4 bins this pixel touches, weighted by G_ij.
-    Scalar s = 0.0;
-    Scalar w = 0.0;
-    for (int m = 0; m < 4; ++m) {
-      const Scalar* row = &g[h.bin_index(wa.first + m, wb.first)];
-      const Scalar gm = wb.w[0] * row[0] + wb.w[1] * row[1] + wb.w[2] * row[2] + wb.w[3] * row[3];
-      s += wa.dw[m] * gm;
-      w += wa.d2w[m] * gm;
-    }
-    const RowVector6 J = src.jacobian(k) * scale;  // dIbar_k/dv
-    grad += s * J;                                 // eq. (16) with eq. (18)
+    const BinPosition a = bin_position(src.image(k) * scale, n_bins);
+    const Weights4 dwa = parzen_weights_d1(a.t);
+    const Weights4& wb = bins.w[k];
+    const int fb = bins.first[k];
+    // s_k = dphi(Ibar_k)^T G_block phi(Ibar*_k) over the 4x4 bins the pixel touches.
+    const JointHistogram::ConstBlock gb(&g[h.bin_index(a.first, fb)], Eigen::OuterStride<>(h.stride));
+    const Eigen::Matrix<Scalar, 1, 4> dwa_g = dwa.matrix().transpose() * gb;
+    const Scalar s = dwa_g.dot(wb.matrix().transpose());
+    Scalar J[6];
+    src.jacobian(k, J);  // dI_k/dv; dIbar_k/dv = scale J
+    for (int d = 0; d < 6; ++d) grad[d] += s * J[d];  // eq. (16) with eqs. (18), (19)
     if (!with_hessian) continue;
+    for (int d = 0; d < 6; ++d) J[d] *= scale;
     for (int m = 0; m < 4; ++m) {
-      RowVector6* cell = &dp[h.bin_index(wa.first + m, wb.first)];
-      for (int q = 0; q < 4; ++q) cell[q] += (wa.dw[m] * wb.w[q]) * J;
+      RowVector6* cell = &dp[h.bin_index(a.first + m, fb)];
+      for (int q = 0; q < 4; ++q) {
+        const Scalar c = dwa[m] * wb[q];
+        for (int d = 0; d < 6; ++d) cell[q][d] += c * J[d];
+      }
     }
-    if (kind == HessianKind::kFull) {
-      add_outer_upper(second, w, J);
-      src.add_second_order(k, s * scale, second);
+    if (full) {
+      const Weights4 d2wa = parzen_weights_d2(a.t);
+      const Scalar w = d2wa.matrix().dot(gb * wb.matrix());
+      src.add_second_order(k, w, J, s * scale, second);
     }
   }
 
   const Scalar inv_n = 1.0 / static_cast<Scalar>(n);
-  out.gradient = grad.transpose() * inv_n;
+  for (int d = 0; d < 6; ++d) out.gradient[d] = grad[d] * scale * inv_n;
   if (!with_hessian) return out;
 
   // First-order terms: sum_ij dp^T dp / p_ij - sum_i dp_i^T dp_i / p_i (exact),
@@ -94,12 +103,11 @@ MIDerivatives mi_chain(const Source& src, int n_bins, HessianKind kind, bool wit
       const int b = h.bin_index(i, j);
       if (h.joint[b] <= 0.0) continue;  // then dp_ij = 0 too (see log_ratio_table)
       const RowVector6 d = dp[b] * inv_n;
-      const Scalar c = kind == HessianKind::kFull ? 1.0 / h.joint[b]
-                                                  : 1.0 / h.joint[b] - 1.0 / h.current[i];
+      const Scalar c = full ? 1.0 / h.joint[b] : 1.0 / h.joint[b] - 1.0 / h.current[i];
       add_outer_upper(first, c, d);
       dpi += d;
     }
-    if (kind == HessianKind::kFull) add_outer_upper(first, -1.0 / h.current[i], dpi);
+    if (full) add_outer_upper(first, -1.0 / h.current[i], dpi);
   }
   out.hessian = first + second * inv_n;
   symmetrise_from_upper(out.hessian);
@@ -109,15 +117,16 @@ MIDerivatives mi_chain(const Source& src, int n_bins, HessianKind kind, bool wit
 /// Per-pixel derivatives given as arrays.
 struct ArraySource {
   const Eigen::Ref<const Eigen::VectorXd>& a;
-  const Eigen::Ref<const Eigen::VectorXd>& b;
   const Eigen::Ref<const RowMatrixX6d>& J;
   const RowMatrixXd* K;
 
   Eigen::Index size() const { return a.size(); }
   Scalar image(Eigen::Index k) const { return a[k]; }
-  Scalar reference(Eigen::Index k) const { return b[k]; }
-  RowVector6 jacobian(Eigen::Index k) const { return J.row(k); }
-  void add_second_order(Eigen::Index k, Scalar c, Matrix6& h) const {
+  void jacobian(Eigen::Index k, Scalar* out) const {
+    for (int d = 0; d < 6; ++d) out[d] = J(k, d);
+  }
+  void add_second_order(Eigen::Index k, Scalar w, const Scalar* Jbar, Scalar c, Matrix6& h) const {
+    add_outer_upper(h, w, Jbar);
     if (K == nullptr) return;
     const Eigen::Map<const Matrix6> Kk(K->row(k).data());  // symmetric: order irrelevant
     h.triangularView<Eigen::Upper>() += c * Kk;
@@ -127,45 +136,57 @@ struct ArraySource {
 /// A camera over a fronto-parallel scene at constant depth: derivatives of
 /// the intensity at a fixed pixel from the image's own gradients.
 struct CameraSource {
-  const RowMatrixXd& ref;
-  const ImageRef& img;
+  CameraSource(const ImageRef& image, const std::vector<Pixel>& pixels, const Intrinsics& cam,
+               Scalar inv_z, int n_bins)
+      : img(image.data()),
+        stride(image.outerStride()),
+        pixels(pixels),
+        cam(cam),
+        inv_px(1.0 / cam.px),
+        inv_py(1.0 / cam.py),
+        inv_z(inv_z),
+        scale(n_bins / kMaxIntensity) {}
+
+  const Scalar* img;
+  Eigen::Index stride;
   const std::vector<Pixel>& pixels;
   const Intrinsics& cam;
-  Scalar inv_z;
+  Scalar inv_px, inv_py, inv_z;
+  Scalar scale;  // Nc / 255
 
   Eigen::Index size() const { return static_cast<Eigen::Index>(pixels.size()); }
-  Scalar image(Eigen::Index k) const { return img(pixels[k].r, pixels[k].c); }
-  Scalar reference(Eigen::Index k) const { return ref(pixels[k].r, pixels[k].c); }
+  Scalar image(Eigen::Index k) const { return img[pixels[k].r * stride + pixels[k].c]; }
+  Scalar x_of(const Pixel& p) const { return (p.c - cam.u0) * inv_px; }
+  Scalar y_of(const Pixel& p) const { return (p.r - cam.v0) * inv_py; }
 
-  RowVector6 jacobian(Eigen::Index k) const {
+  void jacobian(Eigen::Index k, Scalar* out) const {
     const Pixel p = pixels[k];
-    const PixelGradient d = gradient_at(img.data(), img.outerStride(), p.r, p.c);
-    return image_jacobian(d.du * cam.px, d.dv * cam.py, interaction(p));
+    const PixelGradient d = gradient_at(img, stride, p.r, p.c);
+    image_jacobian(d.du * cam.px, d.dv * cam.py, x_of(p), y_of(p), inv_z, out);
   }
 
-  /// h += c (Ix Gx + Iy Gy + L^T nabla^2 I L), the exact eq. (20) term.
-  void add_second_order(Eigen::Index k, Scalar c, Matrix6& h) const {
+  /// h += w J^T J + c (Ix Gx + Iy Gy + L^T nabla^2 I L), the exact eq. (20)
+  /// terms. With J = -s (Ix, Iy) L (s = Nc/255) the first is L^T (w s^2 nabla I
+  /// nabla I^T) L, so both quadratic forms share one L^T C L.
+  void add_second_order(Eigen::Index k, Scalar w, const Scalar* /*Jbar*/, Scalar c,
+                        Matrix6& h) const {
     const Pixel p = pixels[k];
-    const PixelGradient d = gradient_at(img.data(), img.outerStride(), p.r, p.c);
-    const PixelHessian dd = hessian_at(img.data(), img.outerStride(), p.r, p.c);
-    const PointInteraction L = interaction(p);
-    const WarpHessian gw = warp_hessian(x_of(p), y_of(p), inv_z);
+    const PixelGradient d = gradient_at(img, stride, p.r, p.c);
+    const PixelHessian dd = hessian_at(img, stride, p.r, p.c);
+    const Scalar x = x_of(p), y = y_of(p);
     const Scalar ix = d.du * cam.px, iy = d.dv * cam.py;
-    const Scalar ixx = dd.uu * cam.px * cam.px, ixy = dd.uv * cam.px * cam.py,
-                 iyy = dd.vv * cam.py * cam.py;
-    const RowVector6 ax = ixx * L.lx + ixy * L.ly;  // rows of nabla^2 I L
-    const RowVector6 ay = ixy * L.lx + iyy * L.ly;
+    const Scalar ws = w * scale * scale;
+    // C = w s^2 nabla I nabla I^T + c nabla^2 I, in metric units
+    const Scalar cxx = ws * ix * ix + c * dd.uu * cam.px * cam.px;
+    const Scalar cxy = ws * ix * iy + c * dd.uv * cam.px * cam.py;
+    const Scalar cyy = ws * iy * iy + c * dd.vv * cam.py * cam.py;
+    const PointInteraction L = point_interaction(x, y, inv_z);
+    const RowVector6 ax = cxx * L.lx + cxy * L.ly;  // rows of C L
+    const RowVector6 ay = cxy * L.lx + cyy * L.ly;
     for (int a = 0; a < 6; ++a) {
-      for (int b = a; b < 6; ++b) {
-        h(a, b) += c * (ix * gw.gx(a, b) + iy * gw.gy(a, b) + L.lx[a] * ax[b] + L.ly[a] * ay[b]);
-      }
+      for (int b = a; b < 6; ++b) h(a, b) += L.lx[a] * ax[b] + L.ly[a] * ay[b];
     }
-  }
-
-  Scalar x_of(const Pixel& p) const { return (p.c - cam.u0) / cam.px; }
-  Scalar y_of(const Pixel& p) const { return (p.r - cam.v0) / cam.py; }
-  PointInteraction interaction(const Pixel& p) const {
-    return point_interaction(x_of(p), y_of(p), inv_z);
+    add_warp_hessian(x, y, inv_z, c * ix, c * iy, h);
   }
 };
 
@@ -190,7 +211,8 @@ MIDerivatives mi_derivatives(const Eigen::Ref<const Eigen::VectorXd>& image,
   if (d2I_dv2 != nullptr && (d2I_dv2->rows() != n || d2I_dv2->cols() != 36)) {
     throw std::invalid_argument("d2I_dv2: expected shape (N, 36) or (N, 6, 6)");
   }
-  return mi_chain(ArraySource{image, reference, J_I_v, d2I_dv2}, n_bins, kind, true);
+  const ReferenceBins bins(n, [&](Eigen::Index k) { return reference[k]; }, n_bins);
+  return mi_chain(ArraySource{image, J_I_v, d2I_dv2}, bins, n_bins, kind, true);
 }
 
 MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>& mask,
@@ -213,6 +235,9 @@ MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>&
     throw std::invalid_argument("camera: principal point u0, v0 must be finite");
   }
   if (border < 0) throw std::invalid_argument("border: must be >= 0");
+  const std::vector<Pixel>& px = pixels_.pixels();
+  bins_ = ReferenceBins(pixels_.size(), [&](Eigen::Index k) { return reference_(px[k].r, px[k].c); },
+                        n_bins);
 }
 
 void MIKernel::check_image(const ImageRef& image) const {
@@ -226,8 +251,8 @@ void MIKernel::check_image(const ImageRef& image) const {
 
 Scalar MIKernel::value(const ImageRef& image) const {
   check_image(image);
-  const CameraSource src{reference_, image, pixels_.pixels(), camera_, 1.0 / depth_};
-  return mi_chain(src, n_bins_, HessianKind::kNone, false).value;
+  const CameraSource src(image, pixels_.pixels(), camera_, 1.0 / depth_, n_bins_);
+  return mi_chain(src, bins_, n_bins_, HessianKind::kNone, false).value;
 }
 
 MIDerivatives MIKernel::derivatives(const ImageRef& image, HessianKind kind) const {
@@ -236,17 +261,18 @@ MIDerivatives MIKernel::derivatives(const ImageRef& image, HessianKind kind) con
     throw std::invalid_argument("border: derivatives need a border of at least " +
                                 std::to_string(kBorder));
   }
-  const CameraSource src{reference_, image, pixels_.pixels(), camera_, 1.0 / depth_};
-  return mi_chain(src, n_bins_, kind, true);
+  const CameraSource src(image, pixels_.pixels(), camera_, 1.0 / depth_, n_bins_);
+  return mi_chain(src, bins_, n_bins_, kind, true);
 }
 
 JointHistogram MIKernel::histogram(const ImageRef& image) const {
   check_image(image);
   const Scalar scale = n_bins_ / kMaxIntensity;
   JointHistogram h(n_bins_);
-  for (const Pixel& p : pixels_.pixels()) {
-    h.accumulate(bin_weights(image(p.r, p.c) * scale, n_bins_),
-                 bin_weights(reference_(p.r, p.c) * scale, n_bins_));
+  const std::vector<Pixel>& px = pixels_.pixels();
+  for (std::size_t k = 0; k < px.size(); ++k) {
+    const BinPosition a = bin_position(image(px[k].r, px[k].c) * scale, n_bins_);
+    h.accumulate(a.first, parzen_weights(a.t), bins_.first[k], bins_.w[k]);
   }
   h.normalise(static_cast<Scalar>(pixels_.size()));
   return h;

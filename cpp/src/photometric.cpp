@@ -47,23 +47,26 @@ PhotometricTerms PhotometricKernel::terms(const ImageRef& image, const ImageRef&
   check_image(interaction_image, "interaction_image");
   PhotometricTerms t;
   const Scalar inv_z = 1.0 / depth_;
+  const Scalar inv_px = 1.0 / camera_.px, inv_py = 1.0 / camera_.py;
   const Scalar* g = interaction_image.data();
   const Eigen::Index stride = interaction_image.outerStride();
+  // Plain scalar accumulators: Eigen temporaries here cost store-forwarding stalls.
+  Scalar rhs[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
   for (const Pixel& p : pixels_.pixels()) {
     const Scalar e = image(p.r, p.c) - reference_(p.r, p.c);
     const PixelGradient d = gradient_at(g, stride, p.r, p.c);
-    const Scalar x = (p.c - camera_.u0) / camera_.px;
-    const Scalar y = (p.r - camera_.v0) / camera_.py;
-    const RowVector6 L = image_jacobian(d.du * camera_.px, d.dv * camera_.py,
-                                        point_interaction(x, y, inv_z));
+    Scalar L[6];  // L_I = -nabla I L_x
+    image_jacobian(d.du * camera_.px, d.dv * camera_.py, (p.c - camera_.u0) * inv_px,
+                   (p.r - camera_.v0) * inv_py, inv_z, L);
     t.cost += e * e;
-    t.rhs += e * L.transpose();
+    for (int a = 0; a < 6; ++a) rhs[a] += e * L[a];
     if (with_normal) {
       for (int a = 0; a < 6; ++a) {
         for (int b = a; b < 6; ++b) t.normal(a, b) += L[a] * L[b];
       }
     }
   }
+  for (int a = 0; a < 6; ++a) t.rhs[a] = rhs[a];
   if (with_normal) t.normal.triangularView<Eigen::StrictlyLower>() = t.normal.transpose();
   return t;
 }

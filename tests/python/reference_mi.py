@@ -129,7 +129,7 @@ def warp_hessian_fd(x, y, z, h=1e-4):
     return out
 
 
-def camera_image_model(image, camera, depth, border=1, mask=None, warp_hessian=None):
+def camera_image_model(image, camera, depth, border=1, mask=None, warp_hessian=None, second_order=True):
     """Per-pixel intensities, J = dI/dv and K = d2I/dv2 of a camera over a plane at
     constant depth, from central differences of `image` (already prefiltered)."""
     img = np.asarray(image, dtype=float)
@@ -148,6 +148,8 @@ def camera_image_model(image, camera, depth, border=1, mask=None, warp_hessian=N
     y = (r - camera.v0) / camera.py
     lx, ly = interaction(x, y, depth)
     J = -(ix[:, None] * lx + iy[:, None] * ly)
+    if not second_order:
+        return img[r, c], J, None, (r, c)
     gx, gy = warp_hessian(x, y, depth) if warp_hessian is not None else warp_hessian_fd(x, y, depth)
     L = np.stack([lx, ly], axis=1)  # (N, 2, 6)
     hess = np.stack([np.stack([ixx, ixy], -1), np.stack([ixy, iyy], -1)], axis=1)  # (N, 2, 2)

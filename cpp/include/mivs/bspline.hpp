@@ -8,7 +8,6 @@
 #pragma once
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 
 #include "mivs/types.hpp"
@@ -40,32 +39,41 @@ inline Scalar bspline3_d2(Scalar t) {
   return 0.0;
 }
 
-/// The four bins a scaled intensity touches, with phi and its derivatives
-/// with respect to the *intensity* (d/dIbar phi(i - Ibar) = -phi'(i - Ibar)).
-struct BinWeights {
-  int first;                ///< array index of the first bin (bin value first - 1)
-  std::array<Scalar, 4> w;  ///< phi(i - Ibar) for i = first - 1 ... first + 2
-  std::array<Scalar, 4> dw;   ///< d phi(i - Ibar) / d Ibar
-  std::array<Scalar, 4> d2w;  ///< d2 phi(i - Ibar) / d Ibar^2
+/// Where a scaled intensity falls: ibar = first + t, t in [0, 1].
+///
+/// The cubic kernel touches the bin values first - 1 ... first + 2, stored at
+/// array indices first ... first + 3 (see types.hpp). ibar is clamped to
+/// [0, n_bins], and first to n_bins - 1 so that ibar = n_bins has t = 1.
+struct BinPosition {
+  int first;
+  Scalar t;
 };
 
-/// Weights of the scaled intensity ibar in [0, n_bins] (clamped there).
-///
-/// With ibar = b + t, b = min(floor(ibar), n_bins - 1) and t in [0, 1], the
-/// touched bin values are b - 1 ... b + 2 and phi(i - ibar) = B3(b + m - 1 - ibar)
-/// for m = 0..3, i.e. (1-t)^3/6, 2/3 - t^2 + t^3/2, B3(1 - t), t^3/6.
-inline BinWeights bin_weights(Scalar ibar, int n_bins) {
+inline BinPosition bin_position(Scalar ibar, int n_bins) {
   ibar = std::clamp(ibar, Scalar{0}, static_cast<Scalar>(n_bins));
   const int b = std::min(static_cast<int>(ibar), n_bins - 1);
-  const Scalar t = ibar - b;
+  return {b, ibar - b};
+}
+
+/// Four Parzen weights (an Eigen array, so that the 4x4 histogram blocks use SIMD).
+using Weights4 = Eigen::Array<Scalar, 4, 1>;
+
+/// phi(i - ibar) for the four touched bins: B3(1 + t), B3(t), B3(1 - t), B3(2 - t).
+inline Weights4 parzen_weights(Scalar t) {
   const Scalar s = 1.0 - t;
-  BinWeights r;
-  r.first = b;  // bin value b - 1 is stored at array index b
-  r.w = {s * s * s / 6.0, 2.0 / 3.0 - t * t + 0.5 * t * t * t,
-         2.0 / 3.0 - s * s + 0.5 * s * s * s, t * t * t / 6.0};
-  r.dw = {-0.5 * s * s, -2.0 * t + 1.5 * t * t, 2.0 * s - 1.5 * s * s, 0.5 * t * t};
-  r.d2w = {s, -2.0 + 3.0 * t, 1.0 - 3.0 * t, t};
-  return r;
+  return Weights4(s * s * s / 6.0, 2.0 / 3.0 - t * t + 0.5 * t * t * t,
+                  2.0 / 3.0 - s * s + 0.5 * s * s * s, t * t * t / 6.0);
+}
+
+/// d phi(i - ibar) / d ibar = -phi'(i - ibar) for the four touched bins.
+inline Weights4 parzen_weights_d1(Scalar t) {
+  const Scalar s = 1.0 - t;
+  return Weights4(-0.5 * s * s, -2.0 * t + 1.5 * t * t, 2.0 * s - 1.5 * s * s, 0.5 * t * t);
+}
+
+/// d2 phi(i - ibar) / d ibar^2 = phi''(i - ibar) for the four touched bins.
+inline Weights4 parzen_weights_d2(Scalar t) {
+  return Weights4(1.0 - t, -2.0 + 3.0 * t, 1.0 - 3.0 * t, t);
 }
 
 }  // namespace mivs

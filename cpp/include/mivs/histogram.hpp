@@ -37,13 +37,26 @@ struct JointHistogram {
   /// Flat index of the joint bin at array indices (i, j).
   int bin_index(int i, int j) const { return i * stride + j; }
 
-  /// Adds phi(i - a) phi(j - b) for the 16 bins one pixel touches (unnormalised).
-  void accumulate(const BinWeights& a, const BinWeights& b) {
-    for (int m = 0; m < 4; ++m) {
-      Scalar* row = &joint[bin_index(a.first + m, b.first)];
-      for (int n = 0; n < 4; ++n) row[n] += a.w[m] * b.w[n];
+  /// Adds phi(i - a) phi(j - b) for the 16 bins one pixel touches (unnormalised):
+  /// wa, wb are the weights of the bins from array index fa, fb on.
+  void accumulate(int fa, const Weights4& wa, int fb, const Weights4& wb) {
+    const Scalar b0 = wb[0], b1 = wb[1], b2 = wb[2], b3 = wb[3];  // the stores cannot alias these
+    Scalar* row = &joint[bin_index(fa, fb)];
+    for (int m = 0; m < 4; ++m, row += stride) {
+      const Scalar a = wa[m];
+      row[0] += a * b0;
+      row[1] += a * b1;
+      row[2] += a * b2;
+      row[3] += a * b3;
     }
   }
+
+  /// The 4x4 block of joint bins from array index (fa, fb) on.
+  using Block = Eigen::Map<Eigen::Matrix<Scalar, 4, 4, Eigen::RowMajor>, Eigen::Unaligned,
+                           Eigen::OuterStride<>>;
+  using ConstBlock = Eigen::Map<const Eigen::Matrix<Scalar, 4, 4, Eigen::RowMajor>,
+                                Eigen::Unaligned, Eigen::OuterStride<>>;
+  Block block(int fa, int fb) { return Block(&joint[bin_index(fa, fb)], Eigen::OuterStride<>(stride)); }
 
   /// Divides by the pixel count and forms the marginals p_i = sum_j p_ij,
   /// p_j = sum_i p_ij [DM11, eq. (13)].

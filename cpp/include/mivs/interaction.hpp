@@ -32,6 +32,16 @@ inline RowVector6 image_jacobian(Scalar ix, Scalar iy, const PointInteraction& L
   return -(ix * L.lx + iy * L.ly);
 }
 
+/// The same row written out into J[6] for the point (x, y) at depth 1/inv_z.
+inline void image_jacobian(Scalar ix, Scalar iy, Scalar x, Scalar y, Scalar inv_z, Scalar* J) {
+  J[0] = ix * inv_z;
+  J[1] = iy * inv_z;
+  J[2] = -(ix * x + iy * y) * inv_z;
+  J[3] = -(ix * x * y + iy * (1.0 + y * y));
+  J[4] = ix * (1.0 + x * x) + iy * x * y;
+  J[5] = iy * x - ix * y;
+}
+
 /// Hessians of the inverse image motion, x_old = g(v, x), for a fronto-parallel
 /// plane at depth Z (the constant-depth assumption of [DM11, Sec. IV-A]).
 ///
@@ -41,44 +51,37 @@ inline RowVector6 image_jacobian(Scalar ix, Scalar iy, const PointInteraction& L
 /// second derivative  d2I/dv2 = dI/dx Gx + dI/dy Gy + L^T (nabla^2 I) L,
 /// the exact counterpart of the printed eq. (20). The entries below were
 /// derived symbolically by tools/derive_warp_hessian.py (expm included).
+/// Adds cx Gx + cy Gy to the upper triangle of h, where Gx = d2g_x/dv2 and
+/// Gy = d2g_y/dv2 (the entries not written are zero).
+inline void add_warp_hessian(Scalar x, Scalar y, Scalar inv_z, Scalar cx, Scalar cy, Matrix6& h) {
+  const Scalar xx = x * x, yy = y * y, xy = x * y;
+  const Scalar zx = cx * inv_z, zy = cy * inv_z;
+  h(0, 4) += 0.5 * (zx * x + zy * y);
+  h(0, 5) += 0.5 * zy;
+  h(1, 3) += -0.5 * (zx * x + zy * y);
+  h(1, 5) += -0.5 * zx;
+  h(2, 3) += zx * xy + 0.5 * zy * (2.0 * yy + 1.0);
+  h(2, 4) += -0.5 * zx * (2.0 * xx + 1.0) - zy * xy;
+  h(2, 5) += zx * y - zy * x;
+  h(3, 3) += cx * x * (2.0 * yy + 1.0) + cy * 2.0 * y * (yy + 1.0);
+  h(3, 4) += -0.5 * (cx * y * (4.0 * xx + 1.0) + cy * x * (4.0 * yy + 1.0));
+  h(3, 5) += -0.5 * cx * (xx - 2.0 * yy - 1.0) - 1.5 * cy * xy;
+  h(4, 4) += cx * 2.0 * x * (xx + 1.0) + cy * y * (2.0 * xx + 1.0);
+  h(4, 5) += -1.5 * cx * xy + 0.5 * cy * (2.0 * xx - yy + 1.0);
+  h(5, 5) += -cx * x - cy * y;
+}
+
 struct WarpHessian {
   Matrix6 gx;  ///< d2 g_x / dv2
   Matrix6 gy;  ///< d2 g_y / dv2
 };
 
 inline WarpHessian warp_hessian(Scalar x, Scalar y, Scalar inv_z) {
-  WarpHessian w;
-  Matrix6& a = w.gx;
-  Matrix6& b = w.gy;
-  a.setZero();
-  b.setZero();
-  const Scalar xx = x * x, yy = y * y, xy = x * y;
-  a(0, 4) = 0.5 * inv_z * x;
-  a(1, 3) = -0.5 * inv_z * x;
-  a(1, 5) = -0.5 * inv_z;
-  a(2, 3) = inv_z * xy;
-  a(2, 4) = -0.5 * inv_z * (2.0 * xx + 1.0);
-  a(2, 5) = inv_z * y;
-  a(3, 3) = x * (2.0 * yy + 1.0);
-  a(3, 4) = -0.5 * y * (4.0 * xx + 1.0);
-  a(3, 5) = -0.5 * (xx - 2.0 * yy - 1.0);
-  a(4, 4) = 2.0 * x * (xx + 1.0);
-  a(4, 5) = -1.5 * xy;
-  a(5, 5) = -x;
-  b(0, 4) = 0.5 * inv_z * y;
-  b(0, 5) = 0.5 * inv_z;
-  b(1, 3) = -0.5 * inv_z * y;
-  b(2, 3) = 0.5 * inv_z * (2.0 * yy + 1.0);
-  b(2, 4) = -inv_z * xy;
-  b(2, 5) = -inv_z * x;
-  b(3, 3) = 2.0 * y * (yy + 1.0);
-  b(3, 4) = -0.5 * x * (4.0 * yy + 1.0);
-  b(3, 5) = -1.5 * xy;
-  b(4, 4) = y * (2.0 * xx + 1.0);
-  b(4, 5) = 0.5 * (2.0 * xx - yy + 1.0);
-  b(5, 5) = -y;
-  a.template triangularView<Eigen::StrictlyLower>() = a.transpose();
-  b.template triangularView<Eigen::StrictlyLower>() = b.transpose();
+  WarpHessian w{Matrix6::Zero(), Matrix6::Zero()};
+  add_warp_hessian(x, y, inv_z, 1.0, 0.0, w.gx);
+  add_warp_hessian(x, y, inv_z, 0.0, 1.0, w.gy);
+  w.gx.triangularView<Eigen::StrictlyLower>() = w.gx.transpose();
+  w.gy.triangularView<Eigen::StrictlyLower>() = w.gy.transpose();
   return w;
 }
 

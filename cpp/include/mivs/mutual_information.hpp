@@ -32,6 +32,23 @@
 
 namespace mivs {
 
+/// The reference's bins, computed once: for pixel k, the first touched bin
+/// and the four Parzen weights phi_j(Ibar*_k).
+struct ReferenceBins {
+  ReferenceBins() = default;
+  template <class ValueAt>
+  ReferenceBins(Eigen::Index n, ValueAt value_at, int n_bins) : first(n), w(n) {
+    const Scalar scale = n_bins / kMaxIntensity;
+    for (Eigen::Index k = 0; k < n; ++k) {
+      const BinPosition b = bin_position(value_at(k) * scale, n_bins);
+      first[k] = b.first;
+      w[k] = parzen_weights(b.t);
+    }
+  }
+  std::vector<int> first;
+  std::vector<Weights4> w;
+};
+
 /// Which Hessian to compute alongside the gradient.
 enum class HessianKind {
   kNone,    ///< gradient only (the per-iteration work of eq. (21))
@@ -91,6 +108,7 @@ class MIKernel {
 
   RowMatrixXd reference_;
   PixelSet pixels_;
+  ReferenceBins bins_;
   Intrinsics camera_;
   Scalar depth_;
   int n_bins_;
