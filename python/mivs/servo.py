@@ -15,46 +15,66 @@ import numpy as np
 
 from .geometry import expm_twist, pose_error
 
-__all__ = ["ServoResult", "StopRule", "servo_loop", "trajectory_metrics"]
+__all__ = ["ServoResult", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]
+
+
+class TaskStopped(RuntimeError):
+    """Raised by a scene's ``move`` to end a task; its message is the reason and
+    ``pose`` where the camera stopped (None: where it was before the move)."""
+
+    def __init__(self, reason: str, pose=None) -> None:
+        super().__init__(reason)
+        self.pose = pose
 
 
 @dataclass(frozen=True)
 class StopRule:
-    """When a task stops.
+    """When a task stops, and whether it converged.
 
-    Converged: the pose error is below (``tol_t`` m, ``tol_r`` deg), or the
-    velocity norm has stayed below ``tol_v`` for ``patience`` iterations.
-    Failed: ``max_iter`` reached, a non-finite velocity, or a singular law.
+    The loop stops as soon as the pose error is below (``tol_t`` m, ``tol_r``
+    deg) when ``stop_on_success`` is set, or when the camera is at rest: the
+    displacement of one iteration below (``rest_t`` m, ``rest_r`` deg) for
+    ``patience`` iterations in a row. It converged if its final pose error is
+    below (``tol_t``, ``tol_r``). Failures: ``max_iter``, a non-finite or
+    singular law, or a ``TaskStopped`` from the scene (joint limit, workspace)
+    or the ``check`` hook (MI collapse).
     """
 
     max_iter: int = 300
     tol_t: float = 1e-4
     tol_r: float = 0.01
-    tol_v: float = 0.0
+    stop_on_success: bool = True
+    rest_t: float = 0.0
+    rest_r: float = 0.0
     patience: int = 10
 
     def __post_init__(self) -> None:
         if int(self.max_iter) < 1:
             raise ValueError(f"max_iter: expected >= 1, got {self.max_iter}")
-        for name in ("tol_t", "tol_r", "tol_v"):
+        for name in ("tol_t", "tol_r", "rest_t", "rest_r"):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
 
+    def success(self, et: float, er: float) -> bool:
+        return et < self.tol_t and er < self.tol_r
+
 
 @dataclass
 class ServoResult:
-    """What one positioning task did, one entry per iteration."""
+    """What one positioning task did: per pose (iterations + 1 entries) the pose and
+    its error, per iteration the velocity, cost and timings."""
 
     converged: bool = False
     reason: str = ""
-    poses: list = field(default_factory=list)  # w_T_c before each iteration's move
+    poses: list = field(default_factory=list)  # w_T_c, initial pose first
     errors_t: list = field(default_factory=list)  # m
     errors_r: list = field(default_factory=list)  # deg
     velocities: list = field(default_factory=list)
     costs: list = field(default_factory=list)
     ms_render: list = field(default_factory=list)
     ms_kernel: list = field(default_factory=list)
+    events: dict = field(default_factory=dict)  # e.g. {"switch_iteration": 12}
 
     @property
     def iterations(self) -> int:
@@ -68,32 +88,53 @@ class ServoResult:
     def initial_error(self) -> tuple[float, float]:
         return self.errors_t[0], self.errors_r[0]
 
+    def error_components(self, w_T_cd: np.ndarray) -> np.ndarray:
+        """(iterations + 1, 6): translation (m) and rotation vector (deg) of cd_T_c."""
+        out = []
+        for pose in self.poses:
+            cd_T_c = np.linalg.inv(w_T_cd) @ pose
+            out.append(np.concatenate([cd_T_c[:3, 3], np.degrees(_rotation_vector(cd_T_c[:3, :3]))]))
+        return np.array(out)
 
-def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cost=None) -> ServoResult:
-    """Runs one positioning task.
+
+def _rotation_vector(r: np.ndarray) -> np.ndarray:
+    angle = np.arccos(np.clip((np.trace(r) - 1) / 2, -1, 1))
+    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    if angle < 1e-12:
+        return 0.5 * axis
+    return angle * axis / (2 * np.sin(angle))
+
+
+def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cost=None,
+               check=None, progress=None) -> ServoResult:
+    """Runs one positioning task: render -> law -> velocity -> move, until a stop rule.
 
     Parameters
     ----------
     render : callable
         ``render(w_T_c) -> image`` (H, W) in [0, 255].
     law : object
-        Has ``velocity(image) -> (6,)`` (e.g. MIServo, PhotometricServo).
+        Has ``velocity(image) -> (6,)`` (MIServo, PhotometricServo, ...).
     w_T_c0, w_T_cd : ndarray (4, 4)
-        Initial and desired camera poses (the desired one is used only to
-        measure the error and the convergence criterion).
+        Initial and desired camera poses (the desired one only measures errors).
     dt : float
         Time for which each velocity is applied (s).
     stop : StopRule, optional
     move : callable, optional
-        ``move(w_T_c, v, dt) -> w_T_c``; the ideal ``w_T_c @ expm(v dt)`` by default.
+        ``move(w_T_c, v, dt) -> w_T_c``, ideal ``w_T_c @ expm(v dt)`` by default;
+        a scene raises ``TaskStopped`` to end the task (e.g. a joint limit).
     cost : callable, optional
         ``cost(image) -> float`` recorded each iteration (MI or SSD).
+    check : callable, optional
+        ``check(image, v, cost) -> str | None``: a reason to fail the task now.
+    progress : callable, optional
+        ``progress(iteration, error_t, error_r)`` after every iteration.
 
     Returns
     -------
     ServoResult
-        A diverged or stalled task is a normal result with ``converged=False``
-        and its ``reason``.
+        A diverged or stalled task is a normal result, ``converged=False`` with
+        its ``reason``.
     """
     stop = stop or StopRule()
     move = move or (lambda pose, v, h: pose @ expm_twist(v * h))
@@ -101,16 +142,20 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
 
     def record(pose):
         et, er = pose_error(pose, w_T_cd)
-        res.poses.append(pose)
+        res.poses.append(np.array(pose, dtype=float))
         res.errors_t.append(et)
         res.errors_r.append(er)
-        return et < stop.tol_t and er < stop.tol_r
+        return stop.stop_on_success and stop.success(et, er)
+
+    def finish(reason):
+        res.reason = reason
+        res.converged = stop.success(*res.final_error)
+        return res
 
     pose = np.array(w_T_c0, dtype=float)
     if record(pose):
-        res.converged, res.reason = True, "pose error below tolerance"
-        return res
-    slow = 0
+        return finish("pose error below tolerance")
+    still = 0
     for _ in range(stop.max_iter):
         t0 = time.perf_counter()
         image = render(pose)
@@ -118,26 +163,36 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
         try:
             v = np.asarray(law.velocity(image), dtype=float)
         except np.linalg.LinAlgError as exc:
-            res.reason = f"singular control law: {exc}"
-            return res
+            return finish(f"singular control law: {exc}")
         res.ms_render.append(1e3 * (t1 - t0))
         res.ms_kernel.append(1e3 * (time.perf_counter() - t1))
+        c = float(cost(image)) if cost is not None else float("nan")
         if cost is not None:
-            res.costs.append(float(cost(image)))
+            res.costs.append(c)
         if not np.isfinite(v).all():
-            res.reason = "non-finite velocity"
-            return res
+            return finish("non-finite velocity")
+        if check is not None:
+            reason = check(image, v, c)
+            if reason:
+                return finish(reason)
         res.velocities.append(v)
-        pose = move(pose, v, dt)
+        try:
+            new_pose = move(pose, v, dt)
+        except TaskStopped as exc:
+            if exc.pose is not None:
+                record(exc.pose)
+            return finish(str(exc))
+        step_t, step_r = pose_error(new_pose, pose)
+        pose = new_pose
         if record(pose):
-            res.converged, res.reason = True, "pose error below tolerance"
-            return res
-        slow = slow + 1 if np.linalg.norm(v) < stop.tol_v else 0
-        if slow >= stop.patience:
-            res.converged, res.reason = True, "velocity below tolerance"
-            return res
-    res.reason = "iteration limit"
-    return res
+            return finish("pose error below tolerance")
+        if progress is not None:
+            progress(res.iterations, res.errors_t[-1], res.errors_r[-1])
+        still = still + 1 if (step_t < stop.rest_t and step_r < stop.rest_r) else 0
+        if still >= stop.patience:
+            ok = stop.success(*res.final_error)
+            return finish("at rest within tolerance" if ok else "at rest outside tolerance (local optimum)")
+    return finish("iteration limit")
 
 
 def trajectory_metrics(positions, goal) -> tuple[float, float]:

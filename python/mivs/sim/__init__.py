@@ -1,8 +1,18 @@
-"""Scenes that render camera images: a fast planar homography renderer.
+"""Scenes that render camera images.
 
-(The MuJoCo gantry scene is imported lazily from ``mivs.sim.mujoco_scene``.)
+``PlanarScene`` renders a textured plane by homography (OpenCV, fast);
+``GantryScene`` is the MuJoCo gantry, imported on first use so that the rest of
+the package works without MuJoCo.
 """
 
-from .planar import PlanarScene, fronto_parallel_pose
+from .planar import PlanarScene, fronto_parallel_pose, visible_fraction
 
-__all__ = ["PlanarScene", "fronto_parallel_pose"]
+__all__ = ["GantryScene", "PlanarScene", "fronto_parallel_pose", "visible_fraction"]
+
+
+def __getattr__(name):
+    if name in ("GantryScene", "JointLimitError"):
+        from . import mujoco_scene
+
+        return getattr(mujoco_scene, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -94,3 +94,25 @@ class PlanarScene:
         d = (w_T_c[:3, :3] @ np.linalg.inv(self.camera.K))[2] @ np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
         toward = (d.reshape(hgt, w) * -np.sign(w_T_c[2, 3])) > 0
         return img, inside & toward
+
+
+def visible_fraction(camera: CameraIntrinsics, size, w_T_c: np.ndarray, w_T_cd: np.ndarray,
+                     samples: int = 32) -> float:
+    """Fraction of what the desired view shows of the plane z = 0 that the current
+    camera sees (a grid of samples x samples rays; geometry only, no occlusion)."""
+    w, h = int(size[0]), int(size[1])
+    u, v = np.meshgrid(np.linspace(0, w - 1, samples), np.linspace(0, h - 1, samples))
+    rays = np.linalg.inv(camera.K) @ np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
+    d = w_T_cd[:3, :3] @ rays
+    c = w_T_cd[:3, 3]
+    hit = d[2] * -np.sign(c[2]) > 0
+    lam = np.where(hit, -c[2] / np.where(hit, d[2], 1.0), 0.0)
+    pts = c[:, None] + lam * d  # points of the plane seen at the desired pose
+    c_T_w = np.linalg.inv(w_T_c)
+    pc = c_T_w[:3, :3] @ pts + c_T_w[:3, 3:4]
+    front = pc[2] > 1e-9
+    proj = camera.K @ pc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uu, vv = proj[0] / proj[2], proj[1] / proj[2]
+    inside = hit & front & (uu >= -0.5) & (uu <= w - 0.5) & (vv >= -0.5) & (vv <= h - 0.5)
+    return float(inside.sum() / max(hit.sum(), 1))

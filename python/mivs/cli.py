@@ -1,0 +1,147 @@
+"""Command line: ``mivs demo``, ``mivs servo``.
+
+Bad arguments print one line on stderr and exit with code 2; a task that does
+not converge is a normal outcome (exit 0, ``converged: false`` in result.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit code 2
+        sys.stderr.write(f"mivs: error: {message}\n")
+        sys.exit(2)
+
+
+def _fail(message: str) -> int:
+    sys.stderr.write(f"mivs: error: {message}\n")
+    return 2
+
+
+def _out_dir(path) -> Path:
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        probe = p / ".mivs-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ValueError(f"out: cannot write to {p} ({exc.strerror or exc})") from None
+    return p
+
+
+def _progress(stream=sys.stderr, every=50):
+    tty = stream.isatty()
+
+    def report(i, et, er):
+        if tty:
+            stream.write(f"\r  iteration {i:5d}: error {et * 1e3:9.4f} mm {er:8.4f} deg")
+            stream.flush()
+        elif i % every == 0:
+            stream.write(f"  iteration {i:5d}: error {et * 1e3:9.4f} mm {er:8.4f} deg\n")
+
+    def done():
+        if tty:
+            stream.write("\n")
+
+    return report, done
+
+
+def _add_task_arguments(p: argparse.ArgumentParser, *, demo: bool) -> None:
+    from .tasks import METHODS, PERTURBATIONS, RENDERERS, SCENES
+
+    if not demo:
+        p.add_argument("--method", choices=METHODS, default="mi")
+        p.add_argument("--texture", default="coffee",
+                       help="image file, or a shipped texture: camera, coffee, astronaut (default coffee)")
+        p.add_argument("--start", default=None,
+                       help="initial pose from the desired one, camera frame: 'tx ty tz rx ry rz' (m, deg); "
+                            "default: the paper's nominal task")
+        p.add_argument("--scene", choices=SCENES, default="plane")
+        p.add_argument("--perturb", choices=PERTURBATIONS, default="none")
+        p.add_argument("--gain", type=float, default=20.0, help="lambda (1/s), default 20")
+        p.add_argument("--debias", action="store_true", help="regulate L_MI - L_MI(I*) (see README)")
+        p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--renderer", choices=RENDERERS, default="mujoco")
+    p.add_argument("--max-iter", type=int, default=1500)
+    p.add_argument("--out", default="mivs-demo" if demo else "mivs-out")
+    p.add_argument("--video", action="store_true", help="write video.mp4 of the camera view and error image")
+
+
+def _run(args, cfg) -> int:
+    import cv2
+
+    from .plots import plot_errors
+    from .tasks import error_image, run_task, write_summary
+
+    out_dir = _out_dir(args.out)
+    writer = None
+    if args.video:
+        w, h = cfg.size
+        writer = cv2.VideoWriter(str(out_dir / "video.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 25, (2 * w, h), False)
+
+    def on_frame(img, ref):
+        if writer is not None:
+            writer.write(cv2.hconcat([img.astype("uint8"), error_image(img, ref)]))
+
+    report, done = _progress()
+    sys.stderr.write(f"mivs: {cfg.method} servo, {cfg.renderer} renderer, scene {cfg.scene}, "
+                     f"perturbation {cfg.perturb}\n")
+    try:
+        outcome = run_task(cfg, progress=report, on_frame=on_frame)
+    finally:
+        done()
+        if writer is not None:
+            writer.release()
+    write_summary(outcome, out_dir)
+    cv2.imwrite(str(out_dir / "desired.png"), outcome.desired.astype("uint8"))
+    cv2.imwrite(str(out_dir / "initial.png"), outcome.initial.astype("uint8"))
+    cv2.imwrite(str(out_dir / "final.png"), outcome.final.astype("uint8"))
+    cv2.imwrite(str(out_dir / "error_initial.png"), error_image(outcome.initial, outcome.desired))
+    cv2.imwrite(str(out_dir / "error_final.png"), error_image(outcome.final, outcome.desired))
+    plot_errors(outcome, out_dir / "errors.png")
+    s = outcome.summary
+    print(f"{'converged' if s['converged'] else 'did not converge'} ({s['reason']}) after {s['iterations']} "
+          f"iterations: error {s['initial_error_t_m']:.3f} m / {s['initial_error_r_deg']:.1f} deg -> "
+          f"{s['final_error_t_m'] * 1e3:.3f} mm / {s['final_error_r_deg']:.3f} deg; "
+          f"{s['ms_per_iteration_render']:.1f} ms render + {s['ms_per_iteration_kernel']:.1f} ms kernel "
+          f"per iteration; outputs in {out_dir}/")
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = _Parser(prog="mivs", description="Mutual-information visual servoing (Dame & Marchand, T-RO 2011).")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    demo = sub.add_parser("demo", help="the paper's nominal positioning task with MI, in MuJoCo")
+    _add_task_arguments(demo, demo=True)
+    servo = sub.add_parser("servo", help="one positioning task")
+    _add_task_arguments(servo, demo=False)
+    args = parser.parse_args(argv)
+
+    from .tasks import PAPER_TASKS, TaskConfig
+
+    try:
+        if args.command == "demo":
+            cfg = TaskConfig(renderer=args.renderer, max_iter=args.max_iter)
+        else:
+            cfg = TaskConfig(method=args.method, texture=args.texture,
+                             start=args.start if args.start is not None else PAPER_TASKS["nominal"],
+                             scene=args.scene, perturb=args.perturb, renderer=args.renderer,
+                             max_iter=args.max_iter, gain=args.gain, debias=args.debias, seed=args.seed)
+        cfg.validate()
+        return _run(args, cfg)
+    except ValueError as exc:
+        return _fail(str(exc))
+    except RuntimeError as exc:  # e.g. no OpenGL context
+        return _fail(str(exc).splitlines()[0])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,335 @@
+"""Positioning tasks: one scene, one control law, one start pose, and their outputs.
+
+``run_task`` is what ``mivs servo`` and ``mivs demo`` run; scripts and
+notebooks call it directly. Scene parameters the paper leaves open are set in
+``TaskConfig`` and written to every result file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ._validate import as_bins, as_choice, as_positive
+from .camera import CameraIntrinsics
+from .geometry import expm_twist, pose_error, pose_from_offset
+from .mi import MIServo
+from .photometric import PhotometricServo
+from .servo import ServoResult, StopRule, TaskStopped, servo_loop, trajectory_metrics
+from .sim.common import DRAPE_RELIEF, NOISE_SIGMA, SPLIT_SHADOW
+from .sim.planar import PlanarScene, fronto_parallel_pose, visible_fraction
+from .textures import TEXTURES, load_image, load_texture
+
+__all__ = ["METHODS", "PAPER_TASKS", "RENDERERS", "TaskConfig", "TaskOutcome", "run_task", "parse_start"]
+
+METHODS = ("mi", "ssd")
+RENDERERS = ("mujoco", "planar")
+SCENES = ("plane", "drape")
+PERTURBATIONS = ("none", "lights", "spotlight", "split", "occlusion", "noise")
+#: Perturbations and scenes the planar renderer can show; the others need MuJoCo.
+PLANAR_PERTURBATIONS = ("none", "split", "noise")
+#: MI below this fraction of MI(I*, I*) means the images no longer share information.
+MI_COLLAPSE = 0.01
+
+
+def parse_start(text) -> tuple[float, ...]:
+    """'tx ty tz rx ry rz' (m, deg) -> 6 floats; raises ValueError naming --start."""
+    if isinstance(text, str):
+        parts = text.replace(",", " ").split()
+    else:
+        parts = list(text)
+    try:
+        values = tuple(float(p) for p in parts)
+    except (TypeError, ValueError):
+        raise ValueError(f"start: expected 6 numbers 'tx ty tz rx ry rz', got {text!r}") from None
+    if len(values) != 6 or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"start: expected 6 finite numbers 'tx ty tz rx ry rz', got {text!r}")
+    return values
+
+
+def look_at_start(distance, position, rz_deg, target=(0.0, 0.0)) -> tuple[float, ...]:
+    """Start offset (camera frame of the desired pose, m and deg) of a camera at
+    ``position`` (world, m) looking at ``target`` on the plane, turned by ``rz_deg``
+    about its optical axis: the protocol of [DM11, Sec. VI-A]."""
+    c = np.asarray(position, dtype=float)
+    z = np.array([target[0], target[1], 0.0]) - c
+    z /= np.linalg.norm(z)
+    x = np.cross([0.0, -1.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    a = math.radians(rz_deg)
+    rz = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+    w_T_c = np.eye(4)
+    w_T_c[:3, :3] = np.stack([x, y, z], axis=1) @ rz
+    w_T_c[:3, 3] = c
+    cd_T_c = np.linalg.inv(fronto_parallel_pose(distance)) @ w_T_c
+    rvec = cv2.Rodrigues(cd_T_c[:3, :3])[0].ravel()
+    return tuple(float(v) for v in np.concatenate([cd_T_c[:3, 3], np.degrees(rvec)]))
+
+
+#: Start offsets of the Section V-A tasks, chosen to have the paper's initial
+#: errors with the camera looking at (or near) the target centre; see README.
+PAPER_TASKS = {
+    "nominal": look_at_start(1.0, (0.12, -0.12, 1.05), 8.0),
+    "lights": look_at_start(1.0, (-0.10, 0.12, 1.06), 12.0),
+    "spotlight": look_at_start(1.0, (0.25, 0.22, 1.12), 16.0),
+    "occlusion": look_at_start(1.0, (-0.24, -0.22, 1.12), -18.0),
+    "drape": look_at_start(1.0, (0.20, -0.15, 1.12), 18.0),
+}
+
+
+@dataclass
+class TaskConfig:
+    """One positioning task. Lengths in m, angles in deg, times in s."""
+
+    method: str = "mi"
+    texture: object = "coffee"  # a shipped texture name, an image path, or an array
+    start: tuple = PAPER_TASKS["nominal"]
+    scene: str = "plane"
+    perturb: str = "none"
+    renderer: str = "mujoco"
+    max_iter: int = 1500
+    width_m: float = 2.4  # metric width of the texture
+    distance: float = 1.0  # desired camera height above the surface (mean height for the drape)
+    fovy: float = 60.0
+    size: tuple = (320, 240)
+    gain: float = 20.0  # lambda (1/s); with dt = 0.04 s each step is 0.8 of the Newton step
+    dt: float = 0.04  # control period (s)
+    bins: int = 8
+    debias: bool = False
+    mu: float = 0.01  # Levenberg-Marquardt damping of the SSD law
+    seed: int = 0
+    tol_t: float = 1e-3  # success thresholds on the final pose error
+    tol_r: float = 0.1
+    rest_t: float = 1e-6  # at rest: per-iteration motion below these for `patience` iterations
+    rest_r: float = 1e-4
+    patience: int = 10
+
+    def validate(self) -> TaskConfig:
+        as_choice(self.method, "method", METHODS)
+        as_choice(self.scene, "scene", SCENES)
+        as_choice(self.perturb, "perturb", PERTURBATIONS)
+        as_choice(self.renderer, "renderer", RENDERERS)
+        self.start = parse_start(self.start)
+        if self.renderer == "planar" and (self.scene != "plane" or self.perturb not in PLANAR_PERTURBATIONS):
+            raise ValueError(f"renderer: the planar renderer shows scene 'plane' with perturb in "
+                             f"{PLANAR_PERTURBATIONS}; use --renderer mujoco for scene={self.scene!r}, "
+                             f"perturb={self.perturb!r}")
+        if isinstance(self.max_iter, bool) or int(self.max_iter) != self.max_iter or self.max_iter < 1:
+            raise ValueError(f"max_iter: expected a positive integer, got {self.max_iter!r}")
+        for name in ("width_m", "distance", "gain", "dt"):
+            as_positive(getattr(self, name), name)
+        as_bins(self.bins)
+        return self
+
+    def texture_image(self) -> np.ndarray:
+        if isinstance(self.texture, np.ndarray):
+            return self.texture
+        p = Path(str(self.texture))
+        if not p.exists() and str(self.texture) in TEXTURES:
+            return load_texture(str(self.texture))
+        return load_image(p)
+
+    def describe(self) -> dict:
+        d = asdict(self)
+        d["texture"] = "<array>" if isinstance(self.texture, np.ndarray) else str(self.texture)
+        d["start"] = list(self.start)
+        d["size"] = list(self.size)
+        return d
+
+
+@dataclass
+class TaskOutcome:
+    """A finished task: the loop's record, key images and the summary of result.json."""
+
+    config: TaskConfig
+    result: ServoResult
+    w_T_cd: np.ndarray
+    camera: CameraIntrinsics
+    desired: np.ndarray
+    initial: np.ndarray
+    final: np.ndarray
+    initial_visible: float
+    summary: dict = field(default_factory=dict)
+
+
+class _PlanarTask:
+    """Planar renderer with the image-level perturbations it supports."""
+
+    def __init__(self, cfg: TaskConfig, texture, camera):
+        self.cfg, self.camera = cfg, camera
+        self.scene = PlanarScene(texture, cfg.width_m, camera, size=cfg.size)
+        self.task_scene = self.scene
+        self.rng = np.random.default_rng(cfg.seed)
+        self.started = False
+
+    def reference(self, w_T_cd):
+        return self.scene.render(w_T_cd)
+
+    def start(self, w_T_c0):
+        self.started = True
+        if self.cfg.perturb == "split":
+            tex = self.scene.texture.copy()
+            tex[:, tex.shape[1] // 2 :] *= SPLIT_SHADOW
+            self.task_scene = PlanarScene(tex, self.cfg.width_m, self.camera, size=self.cfg.size)
+        return np.array(w_T_c0, dtype=float)
+
+    def render(self, pose):
+        img = self.task_scene.render(pose)
+        if self.cfg.perturb == "noise" and self.started:
+            img = np.clip(img + self.rng.normal(0.0, NOISE_SIGMA, img.shape), 0.0, 255.0)
+        return img
+
+    def move(self, pose, v, dt):
+        return pose @ expm_twist(v * dt)
+
+    def close(self):
+        pass
+
+
+class _MujocoTask:
+    """The MuJoCo gantry: velocity-controlled, perturbations advance with task time."""
+
+    def __init__(self, cfg: TaskConfig, texture, camera):
+        from .sim.mujoco_scene import GantryScene
+
+        self.cfg = cfg
+        self.scene = GantryScene(texture, cfg.width_m, fovy=cfg.fovy, size=cfg.size, scene=cfg.scene,
+                                 perturb=cfg.perturb, seed=cfg.seed)
+
+    def reference(self, w_T_cd):
+        from .sim.mujoco_scene import JointLimitError
+
+        try:
+            return self.scene.render(w_T_cd)
+        except JointLimitError as exc:
+            raise ValueError(f"distance: the desired pose is outside the gantry ({exc})") from None
+
+    def start(self, w_T_c0):
+        from .sim.mujoco_scene import JointLimitError
+
+        try:
+            self.scene.set_pose(w_T_c0)
+        except JointLimitError as exc:
+            raise ValueError(f"start: {exc}") from None
+        self.scene.start_task()
+        return self.scene.pose()
+
+    def render(self, pose):
+        return self.scene.render()
+
+    def move(self, pose, v, dt):
+        from .sim.mujoco_scene import JointLimitError
+
+        try:
+            self.scene.apply_twist(v, dt)
+        except JointLimitError as exc:
+            raise TaskStopped(str(exc), pose=self.scene.pose()) from None
+        self.scene.advance(dt)
+        return self.scene.pose()
+
+    def close(self):
+        self.scene.close()
+
+
+def _law(cfg: TaskConfig, reference, camera):
+    if cfg.method == "mi":
+        law = MIServo(reference, camera, depth=cfg.distance, bins=cfg.bins, gain=cfg.gain, debias=cfg.debias)
+        floor = MI_COLLAPSE * law.mutual_information(reference)
+
+        def check(image, v, mi):
+            return f"MI collapse (MI = {mi:.4f} < {floor:.4f})" if mi < floor else None
+
+        return law, law.mutual_information, check
+    law = PhotometricServo(reference, camera, depth=cfg.distance, gain=cfg.gain, mu=cfg.mu)
+    return law, law.cost, None
+
+
+def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
+    """Runs one positioning task.
+
+    Raises
+    ------
+    ValueError
+        Bad configuration, unreadable texture, a start from which the desired
+        view is not visible at all, or a pose outside the gantry.
+    """
+    cfg.validate()
+    texture = cfg.texture_image()
+    camera = CameraIntrinsics.from_fovy(cfg.fovy, *cfg.size)
+    height = cfg.distance + (DRAPE_RELIEF / 2 if cfg.scene == "drape" else 0.0)
+    w_T_cd = fronto_parallel_pose(height)
+    w_T_c0 = pose_from_offset(w_T_cd, cfg.start)
+    visible = visible_fraction(camera, cfg.size, w_T_c0, w_T_cd)
+    if visible == 0.0:
+        raise ValueError("start: the desired view is not visible at all from this start pose")
+    sim = (_MujocoTask if cfg.renderer == "mujoco" else _PlanarTask)(cfg, texture, camera)
+    try:
+        desired = sim.reference(w_T_cd)
+        law, cost, check = _law(cfg, desired, camera)
+        pose0 = sim.start(w_T_c0)
+        frames = {}
+
+        def render(pose):
+            img = sim.render(pose)
+            frames.setdefault("initial", img)
+            frames["final"] = img
+            if on_frame is not None:
+                on_frame(img, desired)
+            return img
+
+        stop = StopRule(max_iter=cfg.max_iter, tol_t=cfg.tol_t, tol_r=cfg.tol_r, stop_on_success=False,
+                        rest_t=cfg.rest_t, rest_r=cfg.rest_r, patience=cfg.patience)
+        res = servo_loop(render, law, pose0, w_T_cd, dt=cfg.dt, stop=stop, move=sim.move, cost=cost,
+                         check=check, progress=progress)
+        final = sim.render(res.poses[-1])
+    finally:
+        sim.close()
+    out = TaskOutcome(cfg, res, w_T_cd, camera, desired, frames.get("initial", final), final, visible)
+    out.summary = summarize(out)
+    return out
+
+
+def summarize(out: TaskOutcome) -> dict:
+    res = out.result
+    et0, er0 = res.initial_error
+    et, er = res.final_error
+    centres = np.array([p[:3, 3] for p in res.poses])
+    length, integral = trajectory_metrics(centres, out.w_T_cd[:3, 3])
+    return {
+        "method": out.config.method,
+        "converged": bool(res.converged),
+        "reason": res.reason,
+        "iterations": res.iterations,
+        "initial_error_t_m": et0,
+        "initial_error_r_deg": er0,
+        "final_error_t_m": et,
+        "final_error_r_deg": er,
+        "path_length_m": length,
+        "geodesic_integral_m2": integral,
+        "ms_per_iteration_render": float(np.mean(res.ms_render)) if res.ms_render else 0.0,
+        "ms_per_iteration_kernel": float(np.mean(res.ms_kernel)) if res.ms_kernel else 0.0,
+        "initial_visible_fraction": out.initial_visible,
+        "events": res.events,
+        "config": out.config.describe(),
+    }
+
+
+def write_summary(out: TaskOutcome, directory) -> Path:
+    path = Path(directory) / "result.json"
+    path.write_text(json.dumps(out.summary, indent=2) + "\n")
+    return path
+
+
+def error_image(image, reference) -> np.ndarray:
+    """128 + (I - I*) / 2 as uint8: grey where the images agree."""
+    return np.clip(128.0 + 0.5 * (np.asarray(image, float) - reference), 0, 255).astype(np.uint8)
+
+
+def final_pose_error(out: TaskOutcome) -> tuple[float, float]:
+    return pose_error(out.result.poses[-1], out.w_T_cd)
