@@ -4,8 +4,14 @@ Conventions: camera frame x right, y down, z forward; twists
 v = (vx, vy, vz, wx, wy, wz) in the camera frame; w_T_c <- w_T_c @ expm(v dt).
 """
 
-from . import _core
-from .camera import CameraIntrinsics
+import os as _os
+
+# Headless rendering by default (MuJoCo reads MUJOCO_GL once, when it is imported);
+# a backend the user chose is kept.
+_os.environ.setdefault("MUJOCO_GL", "egl")
+
+from . import _core  # noqa: E402
+from .camera import CameraIntrinsics  # noqa: E402
 from .geometry import expm_twist, pose_error, pose_from_offset
 from .mi import MIServo, mutual_information, mutual_information_256, prefilter
 from .photometric import PhotometricServo

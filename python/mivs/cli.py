@@ -125,7 +125,7 @@ def main(argv=None) -> int:
     _add_task_arguments(servo, demo=False)
     args = parser.parse_args(argv)
 
-    from .tasks import PAPER_TASKS, TaskConfig
+    from .tasks import PAPER_TASKS, TaskConfig, check_task
 
     try:
         if args.command == "demo":
@@ -135,12 +135,14 @@ def main(argv=None) -> int:
                              start=args.start if args.start is not None else PAPER_TASKS["nominal"],
                              scene=args.scene, perturb=args.perturb, renderer=args.renderer,
                              max_iter=args.max_iter, gain=args.gain, debias=args.debias, seed=args.seed)
-        cfg.validate()
+        check_task(cfg)
         return _run(args, cfg)
     except ValueError as exc:
         return _fail(str(exc))
     except RuntimeError as exc:  # e.g. no OpenGL context
         return _fail(str(exc).splitlines()[0])
+    except ImportError as exc:  # MuJoCo or matplotlib missing
+        return _fail(f"{exc}; install them with: pip install 'mivs[sim]'")
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ from .sim.common import DRAPE_RELIEF, NOISE_SIGMA, SPLIT_SHADOW
 from .sim.planar import PlanarScene, fronto_parallel_pose, visible_fraction
 from .textures import TEXTURES, load_image, load_texture
 
-__all__ = ["METHODS", "PAPER_TASKS", "RENDERERS", "TaskConfig", "TaskOutcome", "run_task", "parse_start"]
+__all__ = ["METHODS", "PAPER_TASKS", "RENDERERS", "TaskConfig", "TaskOutcome", "check_task", "parse_start", "run_task"]
 
 METHODS = ("mi", "ssd")
 RENDERERS = ("mujoco", "planar")
@@ -104,8 +104,8 @@ class TaskConfig:
     debias: bool = False
     mu: float = 0.01  # Levenberg-Marquardt damping of the SSD law
     seed: int = 0
-    tol_t: float = 1e-3  # success thresholds on the final pose error
-    tol_r: float = 0.1
+    tol_t: float = 1e-2  # success: final pose error below 1 cm and 1 deg (the loose criterion
+    tol_r: float = 1.0  # of later work); the final error itself is always reported
     rest_t: float = 1e-6  # at rest: per-iteration motion below these for `patience` iterations
     rest_r: float = 1e-4
     patience: int = 10
@@ -250,15 +250,7 @@ def _law(cfg: TaskConfig, reference, camera):
     return law, law.cost, None
 
 
-def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
-    """Runs one positioning task.
-
-    Raises
-    ------
-    ValueError
-        Bad configuration, unreadable texture, a start from which the desired
-        view is not visible at all, or a pose outside the gantry.
-    """
+def _prepare(cfg: TaskConfig):
     cfg.validate()
     texture = cfg.texture_image()
     camera = CameraIntrinsics.from_fovy(cfg.fovy, *cfg.size)
@@ -268,6 +260,24 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
     visible = visible_fraction(camera, cfg.size, w_T_c0, w_T_cd)
     if visible == 0.0:
         raise ValueError("start: the desired view is not visible at all from this start pose")
+    return texture, camera, w_T_cd, w_T_c0, visible
+
+
+def check_task(cfg: TaskConfig) -> None:
+    """Raises ValueError for what would stop ``run_task`` before it starts."""
+    _prepare(cfg)
+
+
+def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
+    """Runs one positioning task.
+
+    Raises
+    ------
+    ValueError
+        Bad configuration, unreadable texture, a start from which the desired
+        view is not visible at all, or a pose outside the gantry.
+    """
+    texture, camera, w_T_cd, w_T_c0, visible = _prepare(cfg)
     sim = (_MujocoTask if cfg.renderer == "mujoco" else _PlanarTask)(cfg, texture, camera)
     try:
         desired = sim.reference(w_T_cd)

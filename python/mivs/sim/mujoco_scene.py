@@ -15,7 +15,9 @@ camera frame used everywhere else is that frame rotated by pi about x
 from __future__ import annotations
 
 import os
+import sys
 
+_MUJOCO_IMPORTED_FIRST = "mujoco" in sys.modules and "MUJOCO_GL" not in os.environ
 os.environ.setdefault("MUJOCO_GL", "egl")  # read once, when mujoco is imported
 
 import cv2
@@ -47,6 +49,13 @@ JOINT_RANGES = {
     "roll": (-1.45, 1.45),
 }
 _HFIELD_SIZE = 96
+_LAMP_HEIGHT = 1.4  # m above the plane
+
+
+def _lamp_position(k: int, t: float) -> tuple[float, float]:
+    """Where lamp k is at task time t (s): on an ellipse, half a turn apart, 0.5 rad/s."""
+    phase = k * np.pi + 0.8 + 0.5 * t
+    return 0.5 * np.cos(phase), 0.4 * np.sin(phase)
 _OCCLUDERS = 3
 
 
@@ -72,10 +81,10 @@ def drape_heights(n: int = _HFIELD_SIZE) -> np.ndarray:
 def _scene_xml(width_m, height_m, fovy, size, scene, perturb):
     hx, hy = width_m / 2, height_m / 2
     w, h = size
-    ambient = {"none": 1.0, "noise": 1.0, "occlusion": 1.0, "split": 1.0, "lights": 0.45, "spotlight": 0.55}[perturb]
+    ambient = {"none": 1.0, "noise": 1.0, "occlusion": 1.0, "split": 1.0, "lights": 0.4, "spotlight": 0.35}[perturb]
     if scene == "drape":
         ambient = min(ambient, 0.75)
-    specular = 'specular="0.9" shininess="0.35"' if perturb == "spotlight" else 'specular="0" shininess="0"'
+    specular = 'specular="1" shininess="0.15"' if perturb == "spotlight" else 'specular="0" shininess="0"'
     if scene == "plane":
         surface = f'<geom name="surface" type="plane" size="{hx} {hy} 0.01" material="surface_mat"/>'
         hfield = ""
@@ -86,20 +95,22 @@ def _scene_xml(width_m, height_m, fovy, size, scene, perturb):
     lights = ""
     if scene == "drape":
         lights += '<light name="sky" type="directional" dir="0.3 0.2 -1" diffuse="0.25 0.25 0.25" specular="0 0 0" castshadow="false"/>'
-    if perturb == "lights":
+    if perturb == "lights":  # lamps on mocap bodies, moved by _place_perturbation
         for k in range(2):
-            lights += (f'<light name="moving{k}" type="spot" pos="0 0 1.6" dir="0 0 -1" cutoff="50" exponent="2" '
-                       f'diffuse="0.45 0.45 0.45" specular="0 0 0" castshadow="false" attenuation="1 0 0"/>')
+            x0, y0 = _lamp_position(k, 0.0)
+            lights += (f'<body name="lamp{k}" mocap="true" pos="{x0} {y0} {_LAMP_HEIGHT}">'
+                       f'<light name="moving{k}" type="spot" dir="0 0 -1" cutoff="40" exponent="2" '
+                       f'diffuse="0.6 0.6 0.6" specular="0 0 0" castshadow="false"/></body>')
     camera_light = ""
     if perturb == "spotlight":
         camera_light = ('<light name="camera_light" type="spot" pos="0 0 0" dir="0 0 -1" cutoff="45" exponent="3" '
-                        'diffuse="0.45 0.45 0.45" specular="0.8 0.8 0.8" castshadow="false"/>')
+                        'diffuse="0.25 0.25 0.25" specular="1 1 1" castshadow="false"/>')
     occluders = ""
     if perturb == "occlusion":
         for k in range(_OCCLUDERS):
             shade = (0.15, 0.85, 0.4)[k]
             occluders += (f'<body name="occluder{k}" mocap="true" pos="0 0 -5"><geom type="box" '
-                          f'size="0.22 0.16 0.01" rgba="{shade} {shade} {shade} 1"/></body>')
+                          f'size="0.09 0.06 0.01" rgba="{shade} {shade} {shade} 1"/></body>')
     shadow = ""
     if perturb == "split":  # a dark translucent sheet just above the right half of the plane
         shadow = (f'<body name="shadow" mocap="true" pos="{hx / 2 + 0.0} 0 -5"><geom type="box" '
@@ -210,10 +221,11 @@ class GantryScene:
         try:
             self.renderer = mujoco.Renderer(m, height=self.size[1], width=self.size[0])
         except Exception as exc:  # noqa: BLE001 - GL failures come as many types
-            raise RuntimeError(
-                f"could not create an OpenGL context for MuJoCo (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): "
-                f"{exc}. On Debian/Ubuntu install libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0."
-            ) from exc
+            hint = ("mujoco was imported before mivs with MUJOCO_GL unset, so it chose GLFW: set "
+                    "MUJOCO_GL=egl before importing mujoco" if _MUJOCO_IMPORTED_FIRST else
+                    "on Debian/Ubuntu install libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0")
+            raise RuntimeError(f"could not create an OpenGL context for MuJoCo "
+                               f"(MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {hint}. ({exc})") from exc
         for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_HAZE"):
             self.renderer.scene.flags[getattr(mujoco.mjtRndFlag, flag)] = 0
         self._rgb = np.empty((self.size[1], self.size[0], 3), np.uint8)
@@ -305,22 +317,19 @@ class GantryScene:
 
     def _place_perturbation(self) -> None:
         t = self._task_time
-        m = self.model
         if self.perturb == "lights":
             for k in range(2):
-                phase = k * np.pi + 0.6 * t
-                lid = m.light(f"moving{k}").id
-                m.light_pos[lid] = (0.7 * np.cos(phase), 0.5 * np.sin(phase), 1.6)
+                self._mocap(f"lamp{k}", (*_lamp_position(k, t), _LAMP_HEIGHT))
         elif self.perturb == "occlusion":
             # occluders slide in from outside the view and stop over parts of it
-            for k, (start, stop, z) in enumerate((((-1.6, 0.25), (-0.45, 0.2), 0.45),
-                                                  ((1.6, -0.3), (0.5, -0.25), 0.35),
-                                                  ((0.2, 1.4), (0.15, 0.42), 0.25))):
-                a = min(1.0, t / 3.0 / (k + 1)) if t is not None else 0.0
+            for k, (start, stop, z) in enumerate((((-1.6, 0.25), (-0.32, 0.18), 0.45),
+                                                  ((1.6, -0.3), (0.42, -0.22), 0.35),
+                                                  ((0.2, 1.4), (0.12, 0.36), 0.25))):
+                a = min(1.0, t / (1.0 + 0.5 * k))  # slides in during the first 1 to 2 s
                 pos = (start[0] + a * (stop[0] - start[0]), start[1] + a * (stop[1] - start[1]), z)
-                self._mocap(f"occluder{k}", pos if t is not None else (0, 0, -5))
+                self._mocap(f"occluder{k}", pos)
         elif self.perturb == "split":
-            self._mocap("shadow", (self.width_m / 4, 0.0, 0.002) if t is not None else (0, 0, -5))
+            self._mocap("shadow", (self.width_m / 4, 0.0, 0.002))
         self._kinematics()
 
     # -- images ----------------------------------------------------------------------

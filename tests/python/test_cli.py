@@ -1,0 +1,74 @@
+"""The command line: outputs of a run, and one line + exit code 2 for bad arguments."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from mivs.cli import main
+
+RESULT_KEYS = {
+    "converged", "reason", "iterations", "initial_error_t_m", "initial_error_r_deg", "final_error_t_m",
+    "final_error_r_deg", "path_length_m", "geodesic_integral_m2", "ms_per_iteration_render",
+    "ms_per_iteration_kernel",
+}
+
+
+def test_servo_planar_writes_its_outputs(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["servo", "--renderer", "planar", "--max-iter", "60", "--out", str(out), "--video"])
+    assert rc == 0
+    result = json.loads((out / "result.json").read_text())
+    assert RESULT_KEYS <= set(result)
+    assert result["converged"] and result["final_error_t_m"] < 1e-3
+    for name in ("errors.png", "desired.png", "initial.png", "final.png", "error_initial.png",
+                 "error_final.png", "video.mp4"):
+        assert (out / name).stat().st_size > 0, name
+    assert "converged" in capsys.readouterr().out
+
+
+@pytest.mark.sim
+def test_demo_runs_the_nominal_task_in_mujoco(tmp_path):
+    pytest.importorskip("mujoco")
+    rc = main(["demo", "--out", str(tmp_path), "--max-iter", "200"])
+    assert rc == 0
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert result["converged"], result["reason"]
+    assert result["config"]["renderer"] == "mujoco"
+
+
+def test_a_diverging_task_is_a_result_not_an_error(tmp_path):
+    rc = main(["servo", "--renderer", "planar", "--start", "0.35 0.3 0.2 -15 20 40", "--max-iter", "20",
+               "--out", str(tmp_path)])
+    assert rc == 0
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert not result["converged"] and result["reason"]
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["servo", "--method", "newton"], "method"),
+        (["servo", "--perturb", "rain"], "perturb"),
+        (["servo", "--renderer", "raytracer"], "renderer"),
+        (["servo", "--start", "1 2 3"], "start"),
+        (["servo", "--start", "a b c d e f"], "start"),
+        (["servo", "--texture", "/no/such/file.png", "--renderer", "planar"], "texture"),
+        (["servo", "--texture", __file__, "--renderer", "planar"], "texture"),
+        (["servo", "--start", "5 0 0 0 0 0", "--renderer", "planar"], "not visible"),
+        (["servo", "--renderer", "planar", "--perturb", "lights"], "renderer"),
+        (["servo", "--max-iter", "0", "--renderer", "planar"], "max_iter"),
+        (["servo", "--gain", "-1", "--renderer", "planar"], "gain"),
+        (["servo", "--out", "/proc/forbidden", "--renderer", "planar", "--max-iter", "1"], "out"),
+        (["fly"], "invalid choice"),
+    ],
+)
+def test_bad_arguments_give_one_line_and_exit_code_2(args, needle, tmp_path):
+    if "--out" not in args:
+        args = [*args, "--out", str(tmp_path)]
+    proc = subprocess.run([sys.executable, "-m", "mivs.cli", *args], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert needle in lines[0]
