@@ -1,4 +1,4 @@
-"""Command line: ``mivs demo``, ``mivs servo``.
+"""Command line: ``mivs demo``, ``mivs servo``, ``mivs compare``.
 
 Bad arguments print one line on stderr and exit with code 2; a task that does
 not converge is a normal outcome (exit 0, ``converged: false`` in result.json).
@@ -116,6 +116,35 @@ def _run(args, cfg) -> int:
     return 0
 
 
+def _add_compare_arguments(p: argparse.ArgumentParser) -> None:
+    from .tasks import RENDERERS
+
+    p.add_argument("--perturb", choices=("none", "split"), default="none")
+    p.add_argument("--texture", default="coffee")
+    p.add_argument("--start", default=None, help="'tx ty tz rx ry rz' (m, deg); default: the nominal task")
+    p.add_argument("--renderer", choices=RENDERERS, default="mujoco")
+    p.add_argument("--max-iter", type=int, default=600)
+    p.add_argument("--out", default="mivs-compare")
+
+
+def _compare(args, cfg) -> int:
+    from .plots import plot_comparison
+    from .tasks import comparison_table, run_comparison, write_comparison
+
+    out_dir = _out_dir(args.out)
+    sys.stderr.write(f"mivs: comparing mi, ssd, sift, hybrid ({cfg.renderer}, perturbation {cfg.perturb})\n")
+    report, done = _progress()
+    try:
+        outcomes = run_comparison(cfg, progress=report)
+    finally:
+        done()
+    write_comparison(outcomes, out_dir)
+    plot_comparison(outcomes, out_dir / "comparison.png")
+    print(comparison_table(outcomes), end="")
+    print(f"outputs in {out_dir}/")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = _Parser(prog="mivs", description="Mutual-information visual servoing (Dame & Marchand, T-RO 2011).")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -123,9 +152,23 @@ def main(argv=None) -> int:
     _add_task_arguments(demo, demo=True)
     servo = sub.add_parser("servo", help="one positioning task")
     _add_task_arguments(servo, demo=False)
+    compare = sub.add_parser("compare", help="MI, SSD, SIFT and hybrid from the same start (Fig. 11)")
+    _add_compare_arguments(compare)
     args = parser.parse_args(argv)
 
     from .tasks import PAPER_TASKS, TaskConfig, check_task
+
+    if args.command == "compare":
+        try:
+            cfg = TaskConfig(texture=args.texture, perturb=args.perturb, renderer=args.renderer,
+                             start=args.start if args.start is not None else PAPER_TASKS["nominal"],
+                             max_iter=args.max_iter)
+            check_task(cfg)
+            return _compare(args, cfg)
+        except ValueError as exc:
+            return _fail(str(exc))
+        except (RuntimeError, ImportError) as exc:
+            return _fail(str(exc).splitlines()[0])
 
     try:
         if args.command == "demo":

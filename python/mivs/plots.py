@@ -50,3 +50,37 @@ def plot_errors(outcome, path) -> Path:
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return Path(path)
+
+
+def plot_comparison(outcomes, path) -> Path:
+    """Fig. 11 style: 3-D camera trajectories with the straight line to the goal, and
+    the final error image of each method."""
+    plt = _pyplot()
+    from .tasks import error_image
+
+    n = len(outcomes)
+    fig = plt.figure(figsize=(4 + 2.6 * n, 5), constrained_layout=True)
+    grid = fig.add_gridspec(2, n + 2)
+    ax = fig.add_subplot(grid[:, :2], projection="3d")
+    goal = outcomes[0].w_T_cd[:3, 3]
+    start = outcomes[0].result.poses[0][:3, 3]
+    ax.plot(*np.stack([start, goal]).T, "k--", label="straight line")
+    for o in outcomes:
+        c = np.array([p[:3, 3] for p in o.result.poses])
+        ax.plot(c[:, 0], c[:, 1], c[:, 2], label=o.config.method)
+    ax.scatter(*start, color="b", marker="o")
+    ax.scatter(*goal, color="r", marker="*")
+    ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title="camera trajectories")
+    ax.legend(fontsize=8)
+    for k, o in enumerate(outcomes):
+        a = fig.add_subplot(grid[0, 2 + k])
+        a.imshow(error_image(o.final, o.desired), cmap="gray", vmin=0, vmax=255)
+        et, er = o.result.final_error
+        a.set_title(f"{o.config.method}: {et * 1e3:.2g} mm, {er:.2g} deg", fontsize=8)
+        a.axis("off")
+        b = fig.add_subplot(grid[1, 2 + k])
+        b.semilogy(np.maximum(o.result.errors_t, 1e-9))
+        b.set(xlabel="iteration", ylabel="translation error (m)")
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return Path(path)

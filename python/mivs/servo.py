@@ -164,6 +164,8 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
             v = np.asarray(law.velocity(image), dtype=float)
         except np.linalg.LinAlgError as exc:
             return finish(f"singular control law: {exc}")
+        except TaskStopped as exc:  # e.g. a feature-based law without features
+            return finish(str(exc))
         res.ms_render.append(1e3 * (t1 - t0))
         res.ms_kernel.append(1e3 * (time.perf_counter() - t1))
         c = float(cost(image)) if cost is not None else float("nan")

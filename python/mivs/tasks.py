@@ -18,6 +18,7 @@ import numpy as np
 from ._validate import as_bins, as_choice, as_positive
 from .camera import CameraIntrinsics
 from .geometry import expm_twist, pose_error, pose_from_offset
+from .baselines import HybridServo, SiftServo
 from .mi import MIServo
 from .photometric import PhotometricServo
 from .servo import ServoResult, StopRule, TaskStopped, servo_loop, trajectory_metrics
@@ -27,7 +28,7 @@ from .textures import TEXTURES, load_image, load_texture
 
 __all__ = ["METHODS", "PAPER_TASKS", "RENDERERS", "TaskConfig", "TaskOutcome", "check_task", "parse_start", "run_task"]
 
-METHODS = ("mi", "ssd")
+METHODS = ("mi", "ssd", "sift", "hybrid")
 RENDERERS = ("mujoco", "planar")
 SCENES = ("plane", "drape")
 PERTURBATIONS = ("none", "lights", "spotlight", "split", "occlusion", "noise")
@@ -246,7 +247,13 @@ def _law(cfg: TaskConfig, reference, camera):
             return f"MI collapse (MI = {mi:.4f} < {floor:.4f})" if mi < floor else None
 
         return law, law.mutual_information, check
-    law = PhotometricServo(reference, camera, depth=cfg.distance, gain=cfg.gain, mu=cfg.mu)
+    if cfg.method == "ssd":
+        law = PhotometricServo(reference, camera, depth=cfg.distance, gain=cfg.gain, mu=cfg.mu)
+        return law, law.cost, None
+    if cfg.method == "sift":
+        law = SiftServo(reference, camera, depth=cfg.distance, gain=cfg.gain)
+        return law, law.cost, None
+    law = HybridServo(reference, camera, depth=cfg.distance, gain=cfg.gain, bins=cfg.bins, debias=cfg.debias)
     return law, law.cost, None
 
 
@@ -297,6 +304,8 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
                         rest_t=cfg.rest_t, rest_r=cfg.rest_r, patience=cfg.patience)
         res = servo_loop(render, law, pose0, w_T_cd, dt=cfg.dt, stop=stop, move=sim.move, cost=cost,
                          check=check, progress=progress)
+        if getattr(law, "switch_iteration", None) is not None:
+            res.events["switch_iteration"] = law.switch_iteration
         final = sim.render(res.poses[-1])
     finally:
         sim.close()
@@ -343,3 +352,38 @@ def error_image(image, reference) -> np.ndarray:
 
 def final_pose_error(out: TaskOutcome) -> tuple[float, float]:
     return pose_error(out.result.poses[-1], out.w_T_cd)
+
+
+def run_comparison(cfg: TaskConfig, methods=METHODS, progress=None) -> list[TaskOutcome]:
+    """The same task (scene, perturbation, start) with each method [DM11, Sec. VI-B]."""
+    outcomes = []
+    for method in methods:
+        c = TaskConfig(**{**cfg.__dict__, "method": method})
+        outcomes.append(run_task(c, progress=progress))
+    return outcomes
+
+
+SUMMARY_KEYS = ("converged", "reason", "iterations", "final_error_t_m", "final_error_r_deg", "path_length_m",
+                "geodesic_integral_m2")
+
+
+def comparison_table(outcomes) -> str:
+    """summary.md: one row per method."""
+    lines = ["| method | converged | reason | iterations | final error (mm) | final error (deg) | "
+             "path length (m) | geodesic integral (m^2) |", "|---|---|---|---|---|---|---|---|"]
+    for o in outcomes:
+        s = o.summary
+        switch = s["events"].get("switch_iteration")
+        name = s["method"] + (f" (switch at {switch})" if switch else "")
+        lines.append(f"| {name} | {'yes' if s['converged'] else 'no'} | {s['reason']} | {s['iterations']} | "
+                     f"{s['final_error_t_m'] * 1e3:.3f} | {s['final_error_r_deg']:.3f} | {s['path_length_m']:.3f} | "
+                     f"{s['geodesic_integral_m2']:.4f} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_comparison(outcomes, directory) -> None:
+    d = Path(directory)
+    summary = {o.summary["method"]: {k: o.summary[k] for k in (*SUMMARY_KEYS, "events")} for o in outcomes}
+    summary["config"] = {k: v for k, v in outcomes[0].summary["config"].items() if k != "method"}
+    (d / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (d / "summary.md").write_text(comparison_table(outcomes))

@@ -86,7 +86,10 @@ def _scene_xml(width_m, height_m, fovy, size, scene, perturb):
         ambient = min(ambient, 0.75)
     specular = 'specular="1" shininess="0.15"' if perturb == "spotlight" else 'specular="0" shininess="0"'
     if scene == "plane":
-        surface = f'<geom name="surface" type="plane" size="{hx} {hy} 0.01" material="surface_mat"/>'
+        # Lighting is per vertex: a fine grid where lamps light the plane, one cell otherwise
+        # (llvmpipe's time grows with the triangle count).
+        grid = 0.01 if perturb in ("lights", "spotlight") else max(hx, hy)
+        surface = f'<geom name="surface" type="plane" size="{hx} {hy} {grid}" material="surface_mat"/>'
         hfield = ""
     else:
         surface = '<geom name="surface" type="hfield" hfield="drape" material="surface_mat"/>'
