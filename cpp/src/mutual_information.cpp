@@ -6,6 +6,7 @@
 #include "mivs/bspline.hpp"
 #include "mivs/image_gradient.hpp"
 #include "mivs/interaction.hpp"
+#include "mivs/validate.hpp"
 
 namespace mivs {
 
@@ -211,6 +212,10 @@ MIDerivatives mi_derivatives(const Eigen::Ref<const Eigen::VectorXd>& image,
   if (d2I_dv2 != nullptr && (d2I_dv2->rows() != n || d2I_dv2->cols() != 36)) {
     throw std::invalid_argument("d2I_dv2: expected shape (N, 36) or (N, 6, 6)");
   }
+  check_intensities(image.transpose(), "image");
+  check_intensities(reference.transpose(), "reference");
+  if (!J_I_v.allFinite()) throw std::invalid_argument("J_I_v: contains NaN or inf");
+  if (d2I_dv2 != nullptr && !d2I_dv2->allFinite()) throw std::invalid_argument("d2I_dv2: contains NaN or inf");
   const ReferenceBins bins(n, [&](Eigen::Index k) { return reference[k]; }, n_bins);
   return mi_chain(ArraySource{image, J_I_v, d2I_dv2}, bins, n_bins, kind, true);
 }
@@ -224,16 +229,9 @@ MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>&
       n_bins_(n_bins),
       border_(border) {
   check_bins(n_bins);
-  if (!(depth > 0.0) || !std::isfinite(depth)) {
-    throw std::invalid_argument("depth: expected a finite value > 0, got " + std::to_string(depth));
-  }
-  if (!(camera.px > 0.0) || !(camera.py > 0.0) || !std::isfinite(camera.px) ||
-      !std::isfinite(camera.py)) {
-    throw std::invalid_argument("camera: focal lengths px, py must be finite and > 0");
-  }
-  if (!std::isfinite(camera.u0) || !std::isfinite(camera.v0)) {
-    throw std::invalid_argument("camera: principal point u0, v0 must be finite");
-  }
+  check_depth(depth);
+  check_intrinsics(camera);
+  check_intensities(reference, "reference");
   if (border < 0) throw std::invalid_argument("border: must be >= 0");
   const std::vector<Pixel>& px = pixels_.pixels();
   bins_ = ReferenceBins(pixels_.size(), [&](Eigen::Index k) { return reference_(px[k].r, px[k].c); },
@@ -247,6 +245,7 @@ void MIKernel::check_image(const ImageRef& image) const {
                                 std::to_string(reference_.rows()) + ", " +
                                 std::to_string(reference_.cols()) + ")");
   }
+  check_intensities(image, "image");
 }
 
 Scalar MIKernel::value(const ImageRef& image) const {
@@ -283,6 +282,8 @@ Scalar mutual_information_256(const ImageRef& image, const ImageRef& reference) 
     throw std::invalid_argument("reference: shape must equal the image shape");
   }
   if (image.size() == 0) throw std::invalid_argument("image: must not be empty");
+  check_intensities(image, "image");
+  check_intensities(reference, "reference");
   constexpr int kLevels = 256;
   auto level = [](Scalar v) {
     return static_cast<int>(std::lround(std::clamp(v, Scalar{0}, kMaxIntensity)));

@@ -6,6 +6,7 @@
 
 #include "mivs/image_gradient.hpp"
 #include "mivs/interaction.hpp"
+#include "mivs/validate.hpp"
 
 namespace mivs {
 
@@ -16,19 +17,16 @@ PhotometricKernel::PhotometricKernel(const ImageRef& reference,
       pixels_(reference.rows(), reference.cols(), mask ? &*mask : nullptr, std::max(border, kBorder)),
       camera_(camera),
       depth_(depth) {
-  if (!(depth > 0.0) || !std::isfinite(depth)) {
-    throw std::invalid_argument("depth: expected a finite value > 0, got " + std::to_string(depth));
-  }
-  if (!(camera.px > 0.0) || !(camera.py > 0.0) || !std::isfinite(camera.px) ||
-      !std::isfinite(camera.py) || !std::isfinite(camera.u0) || !std::isfinite(camera.v0)) {
-    throw std::invalid_argument("camera: focal lengths must be finite and > 0, principal point finite");
-  }
+  check_depth(depth);
+  check_intrinsics(camera);
+  check_intensities(reference, "reference");
 }
 
 void PhotometricKernel::check_image(const ImageRef& image, const char* name) const {
   if (image.rows() != reference_.rows() || image.cols() != reference_.cols()) {
     throw std::invalid_argument(std::string(name) + ": shape differs from the reference's");
   }
+  check_intensities(image, name);
 }
 
 Scalar PhotometricKernel::cost(const ImageRef& image) const {

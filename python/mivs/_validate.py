@@ -72,6 +72,17 @@ def as_positive(value, name: str) -> float:
     return out
 
 
+#: Accepted scene depths (m), as in cpp/include/mivs/types.hpp.
+MIN_DEPTH, MAX_DEPTH = 1e-6, 1e6
+
+
+def as_depth(value) -> float:
+    out = as_positive(value, "depth")
+    if not MIN_DEPTH <= out <= MAX_DEPTH:
+        raise ValueError(f"depth: expected a value in [{MIN_DEPTH:g}, {MAX_DEPTH:g}] m, got {value}")
+    return out
+
+
 def as_camera(camera) -> CameraIntrinsics:
     if not isinstance(camera, CameraIntrinsics):
         raise TypeError(f"camera: expected a CameraIntrinsics, got {type(camera).__name__}")

@@ -9,6 +9,9 @@ import numpy as np
 
 __all__ = ["CameraIntrinsics"]
 
+#: Accepted ranges (as in cpp/include/mivs/types.hpp).
+MIN_FOCAL, MAX_FOCAL, MAX_PRINCIPAL = 1e-6, 1e9, 1e9
+
 
 @dataclass(frozen=True)
 class CameraIntrinsics:
@@ -24,7 +27,8 @@ class CameraIntrinsics:
     Raises
     ------
     ValueError
-        If a value is not finite or a focal length is not positive.
+        If a value is not finite, a focal length is outside [1e-6, 1e9] or the
+        principal point is beyond 1e9 pixels.
     """
 
     px: float
@@ -42,8 +46,13 @@ class CameraIntrinsics:
             if not math.isfinite(value):
                 raise ValueError(f"{name}: expected a finite value, got {value}")
             object.__setattr__(self, name, value)
-        if self.px <= 0 or self.py <= 0:
-            raise ValueError(f"px, py: focal lengths must be > 0, got {self.px}, {self.py}")
+        for name in ("px", "py"):
+            if not MIN_FOCAL <= getattr(self, name) <= MAX_FOCAL:
+                raise ValueError(f"{name}: focal length must be in [{MIN_FOCAL:g}, {MAX_FOCAL:g}] pixels, "
+                                 f"got {getattr(self, name)}")
+        for name in ("u0", "v0"):
+            if abs(getattr(self, name)) > MAX_PRINCIPAL:
+                raise ValueError(f"{name}: expected |{name}| <= {MAX_PRINCIPAL:g}, got {getattr(self, name)}")
 
     @classmethod
     def from_fovy(cls, fovy_deg: float, width: int, height: int) -> CameraIntrinsics:

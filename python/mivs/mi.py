@@ -17,6 +17,7 @@ from ._validate import (
     as_choice,
     as_image,
     as_mask,
+    as_depth,
     as_positive,
     same_shape,
 )
@@ -40,14 +41,19 @@ HESSIAN_RANK_TOLERANCE = 1e-9
 
 
 def prefilter(image: np.ndarray) -> np.ndarray:
-    """5x5 Gaussian filter (sigma 1 px, replicated border) of a float64 image."""
-    return cv2.GaussianBlur(
+    """5x5 Gaussian filter (sigma 1 px, replicated border) of a float64 image.
+
+    The result is clipped to [0, 255]: the kernel's weights sum to one only up to
+    rounding, so a saturated image could otherwise come out at 255 + 3e-14.
+    """
+    out = cv2.GaussianBlur(
         image,
         (PREFILTER_SIZE, PREFILTER_SIZE),
         sigmaX=PREFILTER_SIGMA,
         sigmaY=PREFILTER_SIGMA,
         borderType=cv2.BORDER_REPLICATE,
     )
+    return np.clip(out, 0.0, 255.0, out=out)
 
 
 def mutual_information(image, reference, bins=8, prefilter=True, mask=None) -> float:
@@ -164,7 +170,7 @@ class MIServo:
         ref = as_image(reference, "reference")
         self.debias = bool(debias)
         self.camera = as_camera(camera)
-        self.depth = as_positive(depth, "depth")
+        self.depth = as_depth(depth)
         self.bins = as_bins(bins)
         self.prefilter = bool(prefilter)
         self.hessian_law = as_choice(hessian, "hessian", self.HESSIANS)
@@ -231,7 +237,8 @@ class MIServo:
         Raises
         ------
         numpy.linalg.LinAlgError
-            With ``hessian="current"`` or ``"approx"``, when that Hessian is singular.
+            (a ValueError) With ``hessian="current"`` or ``"approx"``, when that
+            Hessian is singular at this image (e.g. a textureless image).
         """
         img = self._prepare(image)
         law = self.hessian_law
@@ -240,10 +247,14 @@ class MIServo:
         g = d.gradient - self._g_star if self.debias else d.gradient
         if law == "none":
             return self.gain * g / np.linalg.norm(self._h_star, 2)
-        h = self._h_star if law == "desired" else d.hessian
-        v = -self.gain * np.linalg.solve(h, g)
+        if law == "desired":
+            return -self.gain * np.linalg.solve(self._h_star, g)  # H* is negative definite
+        try:
+            v = -self.gain * np.linalg.solve(d.hessian, g)
+        except np.linalg.LinAlgError:
+            v = np.full(6, np.nan)
         if not np.isfinite(v).all():
-            raise np.linalg.LinAlgError(f"the {law} Hessian is singular at this image")
+            raise np.linalg.LinAlgError(f"image: the {law} Hessian is singular at this image")
         return v
 
     # -- helpers --------------------------------------------------------------------

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _core
-from ._validate import as_camera, as_choice, as_image, as_mask, as_positive, same_shape
+from ._validate import as_camera, as_choice, as_depth, as_image, as_mask, as_positive, same_shape
 from .camera import CameraIntrinsics
 from .mi import prefilter as _prefilter
 
@@ -57,7 +57,7 @@ class PhotometricServo:
         if min(ref.shape) < 3:
             raise ValueError(f"reference: needs at least 3x3 pixels, got shape {ref.shape}")
         self.camera = as_camera(camera)
-        self.depth = as_positive(depth, "depth")
+        self.depth = as_depth(depth)
         self.gain = as_positive(gain, "gain")
         mu = float(mu)
         if not np.isfinite(mu) or mu < 0:
@@ -90,9 +90,12 @@ class PhotometricServo:
         else:
             _, rhs, h = self._kernel.terms(img, img, with_normal=True)
         a = h + self.mu * np.diag(np.diag(h))
-        v = -self.gain * np.linalg.solve(a, rhs)
+        try:
+            v = -self.gain * np.linalg.solve(a, rhs)
+        except np.linalg.LinAlgError:
+            v = np.full(6, np.nan)
         if not np.isfinite(v).all():
-            raise np.linalg.LinAlgError("the photometric normal equations are singular at this image")
+            raise np.linalg.LinAlgError("image: the photometric normal equations are singular at this image")
         return v
 
     def _prepare(self, image) -> np.ndarray:

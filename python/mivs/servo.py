@@ -15,7 +15,7 @@ import numpy as np
 
 from .geometry import expm_twist, pose_error
 
-__all__ = ["ServoResult", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]
+__all__ = ["Safety", "ServoResult", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]
 
 
 class TaskStopped(RuntimeError):
@@ -25,6 +25,44 @@ class TaskStopped(RuntimeError):
     def __init__(self, reason: str, pose=None) -> None:
         super().__init__(reason)
         self.pose = pose
+
+
+def _norm(x: np.ndarray) -> float:
+    """Euclidean norm that does not overflow for finite inputs near the float limit."""
+    m = float(np.max(np.abs(x)))
+    return m * float(np.linalg.norm(x / m)) if m > 0 else 0.0
+
+
+@dataclass(frozen=True)
+class Safety:
+    """What a loop that commands a robot must enforce.
+
+    Velocities are saturated by scaling the whole twist, so its direction is
+    kept, until ``|(vx, vy, vz)| <= max_linear`` (m/s) and ``|(wx, wy, wz)| <=
+    max_angular`` (rad/s). The camera centre must stay inside ``workspace``,
+    ((xmin, xmax), (ymin, ymax), (zmin, zmax)) in the world frame, if given.
+    """
+
+    max_linear: float = float("inf")
+    max_angular: float = float("inf")
+    workspace: tuple | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("max_linear", "max_angular"):
+            value = getattr(self, name)
+            if not value > 0:
+                raise ValueError(f"{name}: expected a value > 0, got {value}")
+
+    def saturate(self, v: np.ndarray) -> tuple[np.ndarray, bool]:
+        """(v scaled to the limits, whether it was scaled)."""
+        lin, ang = _norm(v[:3]), _norm(v[3:])
+        scale = min(1.0, self.max_linear / lin if lin > 0 else 1.0, self.max_angular / ang if ang > 0 else 1.0)
+        return (v * scale, True) if scale < 1.0 else (v, False)
+
+    def inside(self, position) -> bool:
+        if self.workspace is None:
+            return True
+        return all(lo <= p <= hi for p, (lo, hi) in zip(position, self.workspace))
 
 
 @dataclass(frozen=True)
@@ -106,7 +144,7 @@ def _rotation_vector(r: np.ndarray) -> np.ndarray:
 
 
 def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cost=None,
-               check=None, progress=None) -> ServoResult:
+               check=None, progress=None, safety=None) -> ServoResult:
     """Runs one positioning task: render -> law -> velocity -> move, until a stop rule.
 
     Parameters
@@ -129,6 +167,9 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
         ``check(image, v, cost) -> str | None``: a reason to fail the task now.
     progress : callable, optional
         ``progress(iteration, error_t, error_r)`` after every iteration.
+    safety : Safety, optional
+        Velocity saturation and workspace; ``events["saturated_iterations"]``
+        counts the saturated velocities.
 
     Returns
     -------
@@ -137,8 +178,10 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
         its ``reason``.
     """
     stop = stop or StopRule()
+    safety = safety or Safety()
     move = move or (lambda pose, v, h: pose @ expm_twist(v * h))
     res = ServoResult()
+    res.events["saturated_iterations"] = 0
 
     def record(pose):
         et, er = pose_error(pose, w_T_cd)
@@ -173,19 +216,29 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
             res.costs.append(c)
         if not np.isfinite(v).all():
             return finish("non-finite velocity")
+        if cost is not None and not np.isfinite(c):
+            return finish("non-finite cost")
+        v, saturated = safety.saturate(v)
+        res.events["saturated_iterations"] += int(saturated)
         if check is not None:
             reason = check(image, v, c)
             if reason:
                 return finish(reason)
         res.velocities.append(v)
         try:
-            new_pose = move(pose, v, dt)
+            with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+                new_pose = move(pose, v, dt)
         except TaskStopped as exc:
             if exc.pose is not None:
                 record(exc.pose)
             return finish(str(exc))
+        if not np.isfinite(new_pose).all():
+            return finish("non-finite pose")
         step_t, step_r = pose_error(new_pose, pose)
         pose = new_pose
+        if not safety.inside(pose[:3, 3]):
+            record(pose)
+            return finish("left the workspace")
         if record(pose):
             return finish("pose error below tolerance")
         if progress is not None:

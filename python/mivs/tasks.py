@@ -21,7 +21,7 @@ from .geometry import expm_twist, pose_error, pose_from_offset
 from .baselines import HybridServo, SiftServo
 from .mi import MIServo
 from .photometric import PhotometricServo
-from .servo import ServoResult, StopRule, TaskStopped, servo_loop, trajectory_metrics
+from .servo import Safety, ServoResult, StopRule, TaskStopped, servo_loop, trajectory_metrics
 from .sim.common import DRAPE_RELIEF, NOISE_SIGMA, SPLIT_SHADOW
 from .sim.planar import PlanarScene, fronto_parallel_pose, visible_fraction
 from .textures import TEXTURES, load_image, load_texture
@@ -34,6 +34,8 @@ SCENES = ("plane", "drape")
 PERTURBATIONS = ("none", "lights", "spotlight", "split", "occlusion", "noise")
 #: Perturbations and scenes the planar renderer can show; the others need MuJoCo.
 PLANAR_PERTURBATIONS = ("none", "split", "noise")
+#: Where the camera centre may go (m): the gantry's range (mivs.sim.mujoco_scene.JOINT_RANGES).
+WORKSPACE = ((-3.0, 3.0), (-3.0, 3.0), (0.1, 3.5))
 #: MI below this fraction of MI(I*, I*) means the images no longer share information.
 MI_COLLAPSE = 0.01
 
@@ -110,6 +112,8 @@ class TaskConfig:
     rest_t: float = 1e-6  # at rest: per-iteration motion below these for `patience` iterations
     rest_r: float = 1e-4
     patience: int = 10
+    max_linear: float = 0.5  # velocity saturation (m/s, rad/s), applied by scaling the twist
+    max_angular: float = 1.0
 
     def validate(self) -> TaskConfig:
         as_choice(self.method, "method", METHODS)
@@ -123,7 +127,7 @@ class TaskConfig:
                              f"perturb={self.perturb!r}")
         if isinstance(self.max_iter, bool) or int(self.max_iter) != self.max_iter or self.max_iter < 1:
             raise ValueError(f"max_iter: expected a positive integer, got {self.max_iter!r}")
-        for name in ("width_m", "distance", "gain", "dt"):
+        for name in ("width_m", "distance", "gain", "dt", "max_linear", "max_angular"):
             as_positive(getattr(self, name), name)
         as_bins(self.bins)
         return self
@@ -302,8 +306,9 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
 
         stop = StopRule(max_iter=cfg.max_iter, tol_t=cfg.tol_t, tol_r=cfg.tol_r, stop_on_success=False,
                         rest_t=cfg.rest_t, rest_r=cfg.rest_r, patience=cfg.patience)
+        safety = Safety(max_linear=cfg.max_linear, max_angular=cfg.max_angular, workspace=WORKSPACE)
         res = servo_loop(render, law, pose0, w_T_cd, dt=cfg.dt, stop=stop, move=sim.move, cost=cost,
-                         check=check, progress=progress)
+                         check=check, progress=progress, safety=safety)
         if getattr(law, "switch_iteration", None) is not None:
             res.events["switch_iteration"] = law.switch_iteration
         final = sim.render(res.poses[-1])

@@ -64,10 +64,31 @@ def test_bins_out_of_range(images, bins):
         mivs.mutual_information(a, b, bins=bins)
 
 
-@pytest.mark.parametrize(("px", "py"), [(0.0, 1.0), (1.0, -2.0), (np.nan, 1.0), (np.inf, 1.0)])
-def test_bad_intrinsics(px, py):
-    with pytest.raises(ValueError, match="px"):
-        mivs.CameraIntrinsics(px, py, 0.0, 0.0)
+@pytest.mark.parametrize(
+    ("px", "py", "u0", "name"),
+    [(0.0, 1.0, 0.0, "px"), (1.0, -2.0, 0.0, "py"), (np.nan, 1.0, 0.0, "px"), (np.inf, 1.0, 0.0, "px"),
+     (1e-300, 1.0, 0.0, "px"), (1.0, 1e12, 0.0, "py"), (1.0, 1.0, 1e20, "u0"), ("wide", 1.0, 0.0, "px")],
+)
+def test_bad_intrinsics(px, py, u0, name):
+    with pytest.raises(ValueError, match=name):
+        mivs.CameraIntrinsics(px, py, u0, 0.0)
+
+
+def test_the_kernel_checks_its_own_inputs():
+    """The C++ boundary validates too, for callers of mivs._core."""
+    ref = np.full((8, 8), 100.0)
+    ref[::2] = 50.0
+    with pytest.raises(ValueError, match="reference: intensities"):
+        mivs._core.MIKernel(np.full((8, 8), np.nan), px=1.0, py=1.0, u0=0.0, v0=0.0, depth=1.0)
+    kernel = mivs._core.MIKernel(ref, px=1.0, py=1.0, u0=0.0, v0=0.0, depth=1.0)
+    with pytest.raises(ValueError, match="image: intensities"):
+        kernel.value(np.full((8, 8), 256.0))
+    with pytest.raises(ValueError, match="camera: px"):
+        mivs._core.MIKernel(ref, px=1e-300, py=1.0, u0=0.0, v0=0.0, depth=1.0)
+    with pytest.raises(ValueError, match="depth"):
+        mivs._core.MIKernel(ref, px=1.0, py=1.0, u0=0.0, v0=0.0, depth=1e9)
+    with pytest.raises(ValueError, match="J_I_v: contains NaN"):
+        mivs._core.mi_derivatives(np.ones(4), np.ones(4), np.full((4, 6), np.nan))
 
 
 def test_bad_fovy():
@@ -77,7 +98,7 @@ def test_bad_fovy():
         mivs.CameraIntrinsics.from_fovy(60.0, 0, 240)
 
 
-@pytest.mark.parametrize("depth", [0.0, -1.0, np.nan, np.inf, "far"])
+@pytest.mark.parametrize("depth", [0.0, -1.0, np.nan, np.inf, "far", 1e-9, 1e9])
 def test_bad_depth(images, cam, depth):
     _, ref = images
     with pytest.raises(ValueError, match="depth"):

@@ -33,6 +33,13 @@ using MaskRef = Eigen::Ref<const RowMatrixXu8>;
 /// Largest intensity of an input image, N_cI in [DM11, eq. (12)].
 inline constexpr Scalar kMaxIntensity = 255.0;
 
+/// Accepted ranges of the camera model (outside them 1/px or 1/Z lose all precision).
+inline constexpr Scalar kMinFocal = 1e-6;   ///< px, py (pixels)
+inline constexpr Scalar kMaxFocal = 1e9;
+inline constexpr Scalar kMaxPrincipal = 1e9;  ///< |u0|, |v0| (pixels)
+inline constexpr Scalar kMinDepth = 1e-6;   ///< Z (m)
+inline constexpr Scalar kMaxDepth = 1e6;
+
 /// Pinhole intrinsics: focal lengths in pixels and principal point [DM11, Sec. IV-A].
 struct Intrinsics {
   Scalar px;  ///< focal length / pixel width

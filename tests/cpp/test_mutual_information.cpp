@@ -1,0 +1,148 @@
+// Histograms, MI and its derivatives in C++ (the Python suite has the oracle and
+// the rendered-image tests; these also run under the sanitizers).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <stdexcept>
+
+#include <Eigen/Eigenvalues>
+
+#include "mivs/mutual_information.hpp"
+#include "mivs/photometric.hpp"
+
+namespace {
+
+using mivs::RowMatrixXd;
+
+RowMatrixXd textured(int rows, int cols, double phase) {
+  RowMatrixXd img(rows, cols);
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < cols; ++c) {
+      img(r, c) = 127.5 + 60.0 * std::sin(0.31 * c + phase) * std::cos(0.23 * r) + 40.0 * std::sin(0.11 * (r + c));
+    }
+  }
+  return img;
+}
+
+struct LinearModel {
+  Eigen::VectorXd a0, b;
+  mivs::RowMatrixX6d J;
+};
+
+// Inputs drawn from a fixed-seed engine; outputs are never frozen (see STYLE.md).
+LinearModel linear_model(int n) {
+  std::mt19937_64 gen(42);
+  std::uniform_real_distribution<double> u(40.0, 215.0);
+  std::normal_distribution<double> g(0.0, 1.0);
+  LinearModel m{Eigen::VectorXd(n), Eigen::VectorXd(n), mivs::RowMatrixX6d(n, 6)};
+  for (int k = 0; k < n; ++k) {
+    m.a0[k] = u(gen);
+    m.b[k] = std::clamp(0.8 * m.a0[k] + 25.0 * g(gen), 0.0, 255.0);
+    for (int d = 0; d < 6; ++d) m.J(k, d) = 30.0 * g(gen);
+  }
+  return m;
+}
+
+mivs::MIDerivatives at(const LinearModel& m, const mivs::Vector6& v, mivs::HessianKind kind) {
+  const Eigen::VectorXd a = m.a0 + m.J * v;
+  return mivs::mi_derivatives(a, m.b, m.J, nullptr, 8, kind);
+}
+
+TEST(Histogram, SumsToOneWithMatchingMarginals) {
+  const RowMatrixXd ref = textured(20, 30, 0.0), img = textured(20, 30, 0.7);
+  const mivs::MIKernel k(ref, std::nullopt, {1.0, 1.0, 0.0, 0.0}, 1.0, 8, 0);
+  const mivs::JointHistogram h = k.histogram(img);
+  double total = 0.0;
+  for (double p : h.joint) total += p;
+  EXPECT_NEAR(total, 1.0, 1e-14);
+  for (int i = 0; i < h.stride; ++i) {
+    double row = 0.0;
+    for (int j = 0; j < h.stride; ++j) row += h.joint[h.bin_index(i, j)];
+    EXPECT_NEAR(row, h.current[i], 1e-15);
+  }
+}
+
+TEST(MutualInformation, SymmetricNonNegativeAndZeroForAConstantImage) {
+  const RowMatrixXd a = textured(24, 32, 0.0), b = textured(24, 32, 1.3);
+  const mivs::Intrinsics cam{1.0, 1.0, 0.0, 0.0};
+  const double ab = mivs::MIKernel(b, std::nullopt, cam, 1.0, 8, 0).value(a);
+  const double ba = mivs::MIKernel(a, std::nullopt, cam, 1.0, 8, 0).value(b);
+  EXPECT_NEAR(ab, ba, 1e-12);
+  EXPECT_GT(ab, 0.0);
+  const RowMatrixXd flat = RowMatrixXd::Constant(24, 32, 99.0);
+  EXPECT_NEAR(mivs::MIKernel(b, std::nullopt, cam, 1.0, 8, 0).value(flat), 0.0, 1e-14);
+}
+
+TEST(MutualInformation, HardBinnedMiOfAnImageWithItselfIsItsEntropy) {
+  RowMatrixXd a(4, 4);
+  a << 0, 0, 0, 0, 10, 10, 10, 10, 20, 20, 20, 20, 20, 20, 20, 20;  // p = 1/4, 1/4, 1/2
+  EXPECT_NEAR(mivs::mutual_information_256(a, a), 1.5 * std::log(2.0), 1e-14);
+}
+
+TEST(MutualInformation, DerivativesOfALinearImageModelMatchFiniteDifferences) {
+  const LinearModel m = linear_model(300);
+  mivs::Vector6 v0;
+  v0 << 0.02, -0.01, 0.03, 0.01, -0.02, 0.015;
+  const mivs::MIDerivatives d = at(m, v0, mivs::HessianKind::kFull);
+  const double h = 1e-5;
+  mivs::Vector6 fd_g;
+  mivs::Matrix6 fd_h;
+  for (int i = 0; i < 6; ++i) {
+    const mivs::Vector6 e = mivs::Vector6::Unit(i) * h;
+    const mivs::MIDerivatives p = at(m, v0 + e, mivs::HessianKind::kNone);
+    const mivs::MIDerivatives q = at(m, v0 - e, mivs::HessianKind::kNone);
+    fd_g[i] = (p.value - q.value) / (2 * h);
+    fd_h.col(i) = (p.gradient - q.gradient) / (2 * h);
+  }
+  EXPECT_LT((d.gradient - fd_g).norm() / fd_g.norm(), 1e-6);
+  EXPECT_LT((d.hessian - fd_h).norm() / fd_h.norm(), 1e-5);
+  EXPECT_LT((d.hessian - d.hessian.transpose()).norm(), 1e-12 * d.hessian.norm());
+}
+
+TEST(MutualInformation, Eq22IsPositiveSemiDefinite) {
+  const LinearModel m = linear_model(200);
+  const mivs::MIDerivatives d = at(m, mivs::Vector6::Zero(), mivs::HessianKind::kApprox);
+  const Eigen::SelfAdjointEigenSolver<mivs::Matrix6> eig(d.hessian);
+  EXPECT_GT(eig.eigenvalues().minCoeff(), -1e-12 * eig.eigenvalues().maxCoeff());
+}
+
+TEST(MutualInformation, HessianAtTheDesiredImageIsNegativeDefinite) {
+  const RowMatrixXd ref = textured(60, 80, 0.2);
+  const mivs::MIKernel k(ref, std::nullopt, {70.0, 70.0, 39.5, 29.5}, 1.0, 8, 3);
+  const mivs::MIDerivatives d = k.derivatives(ref, mivs::HessianKind::kFull);
+  const Eigen::SelfAdjointEigenSolver<mivs::Matrix6> eig(d.hessian);
+  EXPECT_LT(eig.eigenvalues().maxCoeff(), 0.0);
+  EXPECT_TRUE(d.gradient.allFinite());
+}
+
+TEST(Validation, BadInputsThrowNamingTheArgument) {
+  const RowMatrixXd ref = textured(10, 10, 0.0);
+  const mivs::Intrinsics cam{10.0, 10.0, 4.5, 4.5};
+  EXPECT_THROW(mivs::MIKernel(ref, std::nullopt, cam, 1.0, 3, 1), std::invalid_argument);
+  EXPECT_THROW(mivs::MIKernel(ref, std::nullopt, cam, -1.0, 8, 1), std::invalid_argument);
+  EXPECT_THROW(mivs::MIKernel(ref, std::nullopt, {0.0, 1.0, 0.0, 0.0}, 1.0, 8, 1), std::invalid_argument);
+  EXPECT_THROW(mivs::MIKernel(ref, mivs::RowMatrixXu8::Zero(10, 10), cam, 1.0, 8, 1), std::invalid_argument);
+  const mivs::MIKernel k(ref, std::nullopt, cam, 1.0, 8, 1);
+  RowMatrixXd bad = ref;
+  bad(3, 3) = std::nan("");
+  try {
+    k.value(bad);
+    FAIL() << "NaN accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("image"), std::string::npos);
+  }
+  EXPECT_THROW(k.value(RowMatrixXd::Zero(9, 10)), std::invalid_argument);
+  EXPECT_THROW(mivs::PhotometricKernel(ref, std::nullopt, cam, 0.0, 1), std::invalid_argument);
+}
+
+TEST(Photometric, NormalEquationsAreSymmetricAndZeroErrorGivesZeroRhs) {
+  const RowMatrixXd ref = textured(30, 40, 0.5);
+  const mivs::PhotometricKernel k(ref, std::nullopt, {35.0, 35.0, 19.5, 14.5}, 1.0, 1);
+  const mivs::PhotometricTerms t = k.terms(ref, ref, true);
+  EXPECT_EQ(t.cost, 0.0);
+  EXPECT_EQ(t.rhs.norm(), 0.0);
+  EXPECT_LT((t.normal - t.normal.transpose()).norm(), 1e-9 * t.normal.norm());
+}
+
+}  // namespace

@@ -1,0 +1,83 @@
+"""The servo loop's guards: saturation, workspace, non-finite values; and a soak test."""
+
+import numpy as np
+import pytest
+
+import mivs
+from mivs.servo import Safety, StopRule, servo_loop
+from mivs.sim import PlanarScene, fronto_parallel_pose
+from mivs.textures import load_texture
+
+DESIRED = fronto_parallel_pose(1.0)
+START = mivs.pose_from_offset(DESIRED, [0.03, -0.02, 0.02, 2, -2, 3])
+
+
+class ConstantLaw:
+    def __init__(self, v):
+        self.v = np.asarray(v, dtype=float)
+
+    def velocity(self, image):
+        return self.v
+
+
+def _run(law, **kw):
+    return servo_loop(lambda pose: np.zeros((4, 4)), law, START, DESIRED,
+                      stop=StopRule(max_iter=kw.pop("max_iter", 50), tol_t=0, tol_r=0), **kw)
+
+
+def test_saturation_scales_the_whole_twist():
+    s = Safety(max_linear=0.1, max_angular=0.2)
+    v = np.array([0.3, 0.0, 0.4, 0.0, 0.1, 0.0])
+    out, hit = s.saturate(v)
+    assert hit
+    assert np.linalg.norm(out[:3]) == pytest.approx(0.1)
+    np.testing.assert_allclose(out / np.linalg.norm(out), v / np.linalg.norm(v))
+    small, hit = s.saturate(0.01 * v)
+    assert not hit and np.array_equal(small, 0.01 * v)
+    with pytest.raises(ValueError, match="max_linear"):
+        Safety(max_linear=0.0)
+
+
+def test_saturated_motion_stays_within_the_limits():
+    res = _run(ConstantLaw([5.0, 0, 0, 0, 0, 3.0]), dt=0.1, safety=Safety(max_linear=0.2, max_angular=0.5))
+    steps = np.linalg.norm(np.diff([p[:3, 3] for p in res.poses], axis=0), axis=1)
+    assert steps.max() <= 0.2 * 0.1 + 1e-12
+    assert res.events["saturated_iterations"] == res.iterations
+
+
+def test_leaving_the_workspace_stops_the_task():
+    res = _run(ConstantLaw([0, 0, -1.0, 0, 0, 0]), dt=0.1, safety=Safety(workspace=((-1, 1), (-1, 1), (0.1, 1.5))))
+    assert not res.converged and res.reason == "left the workspace"
+    assert res.poses[-1][2, 3] > 1.5
+
+
+@pytest.mark.parametrize(("law", "cost", "reason"), [
+    (ConstantLaw([np.nan, 0, 0, 0, 0, 0]), None, "non-finite velocity"),
+    (ConstantLaw([0.0] * 6), lambda image: float("nan"), "non-finite cost"),
+    (ConstantLaw([1e308, 1e308, 0, 0, 0, 0]), None, "non-finite pose"),
+])
+def test_non_finite_values_stop_the_task_with_a_reason(law, cost, reason):
+    res = _run(law, cost=cost, dt=10.0)
+    assert not res.converged and res.reason == reason
+    assert all(np.isfinite(p).all() for p in res.poses)
+
+
+def _rss_mib():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096 / 2**20
+
+
+def test_soak_10000_planar_iterations_do_not_grow_memory():
+    """Ten tasks of 1000 iterations (render, kernel, move): the resident set after the
+    second task and after the last stay within a few MiB."""
+    camera = mivs.CameraIntrinsics.from_fovy(60, 320, 240)
+    scene = PlanarScene(load_texture("coffee"), 2.4, camera)
+    servo = mivs.MIServo(scene.render(DESIRED), camera, gain=1.0)
+    rss = []
+    for _ in range(10):
+        res = servo_loop(scene.render, servo, START, DESIRED, stop=StopRule(max_iter=1000, tol_t=0, tol_r=0),
+                         cost=servo.mutual_information)
+        assert res.iterations == 1000 and res.errors_t[-1] < 1e-3
+        rss.append(_rss_mib())
+    print(f"RSS after each task (MiB): {', '.join(f'{r:.1f}' for r in rss)}")
+    assert rss[-1] - rss[1] < 4.0
