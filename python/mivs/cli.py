@@ -1,4 +1,4 @@
-"""Command line: ``mivs demo``, ``mivs servo``, ``mivs compare``.
+"""Command line: ``mivs demo``, ``mivs servo``, ``mivs compare``, ``mivs sweep``.
 
 Bad arguments print one line on stderr and exit with code 2; a task that does
 not converge is a normal outcome (exit 0, ``converged: false`` in result.json).
@@ -127,6 +127,75 @@ def _add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="mivs-compare")
 
 
+def _add_sweep_arguments(p: argparse.ArgumentParser) -> None:
+    from .tasks import METHODS, RENDERERS
+
+    p.add_argument("--grid", type=int, default=5, help="points per axis (the paper: 21)")
+    p.add_argument("--rz", default="0,10,20,30,40,50", help="initial rotations about the optical axis (deg)")
+    p.add_argument("--method", choices=METHODS, default="mi")
+    p.add_argument("--renderer", choices=RENDERERS, default="planar")
+    p.add_argument("--texture", default="coffee")
+    p.add_argument("--max-iter", type=int, default=400)
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
+    p.add_argument("--out", default="mivs-sweep")
+
+
+def _sweep(args) -> int:
+    from .plots import plot_convergence_domain
+    from .sweep import SweepConfig, format_table, grid_tasks, run_sweep
+
+    try:
+        rz = tuple(float(x) for x in args.rz.replace(",", " ").split())
+    except ValueError:
+        return _fail(f"rz: expected comma-separated angles in degrees, got {args.rz!r}")
+    if not rz:
+        return _fail("rz: expected at least one angle")
+    if args.grid < 1 or args.grid > 101:
+        return _fail(f"grid: expected 1 to 101 points per axis, got {args.grid}")
+    if args.workers < 1:
+        return _fail(f"workers: expected >= 1, got {args.workers}")
+    if args.max_iter < 1:
+        return _fail(f"max_iter: expected a positive integer, got {args.max_iter}")
+    try:
+        out_dir = _out_dir(args.out)
+        cfg = SweepConfig(grid=args.grid, rz=rz, method=args.method, renderer=args.renderer,
+                          texture=args.texture, max_iter=args.max_iter)
+        from .tasks import TaskConfig, check_task
+
+        check_task(TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, max_iter=cfg.max_iter))
+    except ValueError as exc:
+        return _fail(str(exc))
+    total = len(grid_tasks(cfg))
+    sys.stderr.write(f"mivs: sweep of {total} tasks ({args.method}, {args.renderer}, {args.workers} workers, "
+                     f"{args.backend}) into {out_dir}/\n")
+    tty = sys.stderr.isatty()
+
+    def progress(done, n):
+        if tty:
+            width = 40
+            fill = int(width * done / n)
+            sys.stderr.write(f"\r  [{'#' * fill}{'.' * (width - fill)}] {done}/{n}")
+            sys.stderr.flush()
+        elif done % max(1, n // 10) == 0 or done == n:
+            sys.stderr.write(f"  {done}/{n} tasks\n")
+
+    try:
+        res = run_sweep(cfg, out_dir, workers=args.workers, backend=args.backend, address=args.address,
+                        progress=progress)
+    except (ValueError, RuntimeError, ImportError) as exc:
+        return _fail(str(exc).splitlines()[0])
+    if tty:
+        sys.stderr.write("\n")
+    for line in res["bad_lines"]:
+        sys.stderr.write(f"mivs: warning: results.jsonl {line} was corrupt; its task was run again\n")
+    plot_convergence_domain(res["results"], out_dir / "fig9.png")
+    print(format_table(res["table"]), end="")
+    print(f"outputs in {out_dir}/ (results.jsonl, table_i.md/.csv/.json, fig9.png)")
+    return 0
+
+
 def _compare(args, cfg) -> int:
     from .plots import plot_comparison
     from .tasks import comparison_table, run_comparison, write_comparison
@@ -154,7 +223,11 @@ def main(argv=None) -> int:
     _add_task_arguments(servo, demo=False)
     compare = sub.add_parser("compare", help="MI, SSD, SIFT and hybrid from the same start (Fig. 11)")
     _add_compare_arguments(compare)
+    sweep = sub.add_parser("sweep", help="the convergence study of Section VI-A (Table I, Fig. 9)")
+    _add_sweep_arguments(sweep)
     args = parser.parse_args(argv)
+    if args.command == "sweep":
+        return _sweep(args)
 
     from .tasks import PAPER_TASKS, TaskConfig, check_task
 

@@ -84,3 +84,32 @@ def plot_comparison(outcomes, path) -> Path:
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return Path(path)
+
+
+def plot_convergence_domain(results, path, rz0=None) -> Path:
+    """Fig. 9 style: initial camera centres that converged (green) or not (red), in 3-D
+    and in the slices x = 0, y = 0, z = 0 of the grid, for one rz0."""
+    plt = _pyplot()
+    from .sweep import STRICT, _ok
+
+    rz0 = min(r["rz0"] for r in results) if rz0 is None else rz0
+    rs = [r for r in results if r["rz0"] == rz0]
+    pts = np.array([r["grid"] for r in rs])
+    ok = np.array([_ok(r, STRICT) for r in rs])
+    fig = plt.figure(figsize=(14, 3.8), constrained_layout=True)
+    ax = fig.add_subplot(1, 4, 1, projection="3d")
+    ax.scatter(*pts[ok].T, c="g", s=12, label="converged")
+    ax.scatter(*pts[~ok].T, c="r", s=4, alpha=0.3, label="not converged")
+    ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title=f"rz0 = {rz0:.0f} deg")
+    ax.legend(fontsize=7)
+    for k, (axis, (a, b)) in enumerate(((0, (1, 2)), (1, (0, 2)), (2, (0, 1)))):
+        sub = fig.add_subplot(1, 4, 2 + k)
+        mid = np.abs(pts[:, axis] - np.median(np.unique(pts[:, axis]))) < 1e-9
+        sub.scatter(pts[mid & ok][:, a], pts[mid & ok][:, b], c="g", s=25)
+        sub.scatter(pts[mid & ~ok][:, a], pts[mid & ~ok][:, b], c="r", s=25)
+        names = "xyz"
+        sub.set(title=f"slice {names[axis]} = 0", xlabel=f"{names[a]} (m)", ylabel=f"{names[b]} (m)")
+        sub.set_aspect("equal")
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return Path(path)

@@ -85,6 +85,7 @@ class StopRule:
     rest_t: float = 0.0
     rest_r: float = 0.0
     patience: int = 10
+    max_error_t: float = float("inf")  # fail ("diverged") as soon as the error exceeds it (m)
 
     def __post_init__(self) -> None:
         if int(self.max_iter) < 1:
@@ -236,11 +237,12 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
             return finish("non-finite pose")
         step_t, step_r = pose_error(new_pose, pose)
         pose = new_pose
-        if not safety.inside(pose[:3, 3]):
-            record(pose)
-            return finish("left the workspace")
         if record(pose):
             return finish("pose error below tolerance")
+        if not safety.inside(pose[:3, 3]):
+            return finish("left the workspace")
+        if res.errors_t[-1] > stop.max_error_t:
+            return finish("diverged")
         if progress is not None:
             progress(res.iterations, res.errors_t[-1], res.errors_r[-1])
         still = still + 1 if (step_t < stop.rest_t and step_r < stop.rest_r) else 0

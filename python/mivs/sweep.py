@@ -1,0 +1,257 @@
+"""The convergence study of [DM11, Sec. VI-A] (Table I, Fig. 9): one positioning task
+per initial pose of a grid, in parallel, resumable, on one machine or a Ray cluster.
+
+Grid: the camera centre on an n x n x n grid around the desired pose, x and y in
+[-2, 2] m, z in [-1, 1] m, each camera looking at the target centre, then turned
+by rz0 about its optical axis. The desired pose is fronto-parallel at
+DESIRED_DISTANCE, chosen so that x = +-2 m gives the paper's +-60 degrees.
+Results are appended to ``results.jsonl`` as each task finishes (one JSON object
+a line); a re-run skips the tasks already there, and a truncated or corrupt line
+is reported and its task run again.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .tasks import METHODS, TaskConfig, look_at_start, run_task
+
+__all__ = ["PAPER_TABLE_I", "SweepConfig", "grid_tasks", "load_results", "run_sweep", "table_i"]
+
+#: Desired camera height (m): atan(2 / 1.155) = 60 degrees at the grid's x = +-2 m.
+DESIRED_DISTANCE = 1.155
+#: [DM11, Table I]: rz0 (deg) -> (convergence %, mean path length m, mean integral m^2).
+PAPER_TABLE_I = {0: (26.7, 1.06, 0.11), 10: (27.6, 1.08, 0.12), 20: (25.2, 1.11, 0.12),
+                 30: (21.0, 1.16, 0.13), 40: (12.4, 1.27, 0.14), 50: (1.8, 1.65, 0.25)}
+#: Convergence criteria on the final pose error (m, deg): ours (strict), and the loose one of later work.
+STRICT = (1e-3, 0.1)
+LOOSE = (1e-2, 1.0)
+
+
+@dataclass
+class SweepConfig:
+    grid: int = 5  # points per axis (the paper: 21)
+    rz: tuple = (0, 10, 20, 30, 40, 50)
+    method: str = "mi"
+    renderer: str = "planar"
+    texture: str = "coffee"
+    max_iter: int = 400
+    extent_xy: float = 2.0
+    extent_z: float = 1.0
+    debias: bool = False
+    extra: dict = field(default_factory=dict)  # further TaskConfig fields
+
+
+def grid_tasks(cfg: SweepConfig) -> list[dict]:
+    """Every task of the sweep: id, grid offsets (m), rz0 (deg), start offset."""
+    n = int(cfg.grid)
+    if n < 1:
+        raise ValueError(f"grid: expected >= 1 points per axis, got {cfg.grid}")
+    xs = np.linspace(-cfg.extent_xy, cfg.extent_xy, n) if n > 1 else np.zeros(1)
+    zs = np.linspace(-cfg.extent_z, cfg.extent_z, n) if n > 1 else np.zeros(1)
+    tasks = []
+    for rz in cfg.rz:
+        for i, x in enumerate(xs):
+            for j, y in enumerate(xs):
+                for k, z in enumerate(zs):
+                    tid = f"rz{int(rz)}_{i}_{j}_{k}"
+                    height = DESIRED_DISTANCE + z
+                    if abs(x) < 1e-12 and abs(y) < 1e-12:
+                        start = (0.0, 0.0, -z, 0.0, 0.0, float(rz))  # on the axis: no look-at needed
+                    else:
+                        start = look_at_start(DESIRED_DISTANCE, (x, y, height), float(rz))
+                    tasks.append({"id": tid, "rz0": float(rz), "grid": [float(x), float(y), float(z)],
+                                  "start": list(start)})
+    return tasks
+
+
+def _task_config(cfg: SweepConfig, start) -> TaskConfig:
+    options = {"rest_t": 1e-5, "rest_r": 1e-3, **cfg.extra}  # at rest: < 10 um per iteration
+    return TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, start=tuple(start),
+                      max_iter=cfg.max_iter, distance=DESIRED_DISTANCE, debias=cfg.debias,
+                      tol_t=STRICT[0], tol_r=STRICT[1], **options)
+
+
+def run_one(cfg: SweepConfig, task: dict) -> dict:
+    """One task of the sweep as a JSON-ready record (never raises for a bad pose)."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    record = {"id": task["id"], "rz0": task["rz0"], "grid": task["grid"], "start": task["start"]}
+    try:
+        out = run_task(_task_config(cfg, task["start"]))
+    except ValueError as exc:  # e.g. the start sees nothing of the reference
+        return {**record, "converged": False, "reason": f"invalid start: {exc}", "iterations": 0}
+    s = out.summary
+    keys = ("converged", "reason", "iterations", "initial_error_t_m", "initial_error_r_deg", "final_error_t_m",
+            "final_error_r_deg", "path_length_m", "geodesic_integral_m2", "initial_visible_fraction")
+    return {**record, **{k: s[k] for k in keys}}
+
+
+def load_results(path) -> tuple[dict, list[str]]:
+    """Good records by id, and a description of each bad line (kept out)."""
+    good, bad = {}, []
+    p = Path(path)
+    if not p.exists():
+        return good, bad
+    for n, line in enumerate(p.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+            good[rec["id"]] = rec
+        except (json.JSONDecodeError, KeyError, TypeError) as exc:
+            bad.append(f"line {n}: {type(exc).__name__}")
+    return good, bad
+
+
+def _append(path: Path, record: dict) -> None:
+    with path.open("a") as f:
+        f.write(json.dumps(record) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _ray_run(cfg, todo, address, on_result):
+    import ray
+
+    ray.init(address=address, ignore_reinit_error=True, log_to_driver=False,
+             include_dashboard=False, configure_logging=False)
+    remote = ray.remote(max_retries=2)(run_one)
+    pending = {remote.remote(cfg, t): t for t in todo}
+    while pending:
+        done, _ = ray.wait(list(pending), num_returns=1)
+        ref = done[0]
+        task = pending.pop(ref)
+        try:
+            on_result(ray.get(ref))
+        except Exception as exc:  # noqa: BLE001 - a worker that died: record the task as failed
+            on_result({"id": task["id"], "rz0": task["rz0"], "grid": task["grid"], "start": task["start"],
+                       "converged": False, "reason": f"worker failed: {type(exc).__name__}", "iterations": 0})
+
+
+def run_sweep(cfg: SweepConfig, out_dir, *, workers: int = 1, backend: str = "local", address=None,
+              progress=None) -> dict:
+    """Runs (or resumes) a sweep; returns {"results": [...], "table": [...], "bad_lines": [...]}."""
+    if cfg.method not in METHODS:
+        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {cfg.method!r}")
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend: expected 'local' or 'ray', got {backend!r}")
+    if int(workers) < 1:
+        raise ValueError(f"workers: expected >= 1, got {workers}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep.json").write_text(json.dumps(asdict(cfg), indent=2) + "\n")
+    path = out / "results.jsonl"
+    tasks = grid_tasks(cfg)
+    done, bad = load_results(path)
+    if bad:  # rewrite the file with its good records only
+        path.write_text("".join(json.dumps(done[t["id"]]) + "\n" for t in tasks if t["id"] in done))
+    todo = [t for t in tasks if t["id"] not in done]
+    count = [len(tasks) - len(todo)]
+
+    def on_result(rec):
+        _append(path, rec)
+        done[rec["id"]] = rec
+        count[0] += 1
+        if progress:
+            progress(count[0], len(tasks))
+
+    if backend == "ray":
+        _ray_run(cfg, todo, address, on_result)
+    elif workers == 1:
+        for t in todo:
+            on_result(run_one(cfg, t))
+    else:
+        _pool_run(cfg, todo, workers, on_result)
+    results = [done[t["id"]] for t in tasks]
+    table = table_i(results)
+    write_tables(table, out)
+    return {"results": results, "table": table, "bad_lines": bad}
+
+
+def _worker(cfg, task):
+    """Runs in a pool process; looks ``run_one`` up at call time (the tests replace it)."""
+    return run_one(cfg, task)
+
+
+def _pool_run(cfg, todo, workers, on_result):
+    """Process pool; a task whose worker dies is run once more, then recorded as failed."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    attempts = {t["id"]: 0 for t in todo}
+    queue = list(todo)
+    while queue:
+        retry = []
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(_worker, cfg, t): t for t in queue}
+            for fut in as_completed(futures):
+                task = futures[fut]
+                try:
+                    on_result(fut.result())
+                except BrokenProcessPool:
+                    attempts[task["id"]] += 1
+                    if attempts[task["id"]] < 2:
+                        retry.append(task)
+                    else:
+                        on_result({"id": task["id"], "rz0": task["rz0"], "grid": task["grid"],
+                                   "start": task["start"], "converged": False,
+                                   "reason": "worker died twice", "iterations": 0})
+        queue = retry
+
+
+def _ok(rec, crit) -> bool:
+    return rec.get("iterations", 0) > 0 and "final_error_t_m" in rec and \
+        rec["final_error_t_m"] < crit[0] and rec["final_error_r_deg"] < crit[1]
+
+
+def table_i(results) -> list[dict]:
+    """Per rz0: convergence ratios (strict, loose, 10 % of the initial error), mean path
+    length and geodesic integral and mean final error over the (strictly) converged runs."""
+    rows = []
+    for rz in sorted({r["rz0"] for r in results}):
+        rs = [r for r in results if r["rz0"] == rz]
+        conv = [r for r in rs if _ok(r, STRICT)]
+        tenth = [r for r in rs if r.get("iterations", 0) > 0 and "final_error_t_m" in r
+                 and r["final_error_t_m"] < 0.1 * r["initial_error_t_m"]]
+        mean = (lambda key: float(np.mean([r[key] for r in conv])) if conv else float("nan"))
+        paper = PAPER_TABLE_I.get(int(rz), (math.nan, math.nan, math.nan))
+        rows.append({
+            "rz0_deg": rz, "tasks": len(rs),
+            "convergence_pct": 100.0 * len(conv) / len(rs),
+            "convergence_loose_pct": 100.0 * sum(_ok(r, LOOSE) for r in rs) / len(rs),
+            "convergence_tenth_pct": 100.0 * len(tenth) / len(rs),
+            "path_length_m": mean("path_length_m"), "geodesic_integral_m2": mean("geodesic_integral_m2"),
+            "final_error_t_mm": 1e3 * mean("final_error_t_m"), "final_error_r_deg": mean("final_error_r_deg"),
+            "paper_convergence_pct": paper[0], "paper_path_length_m": paper[1], "paper_geodesic_integral_m2": paper[2],
+        })
+    return rows
+
+
+def format_table(rows) -> str:
+    head = ("| rz0 (deg) | tasks | convergence % (paper) | loose 1 cm/1 deg % | 10 % of initial % | "
+            "path length m (paper) | integral m^2 (paper) | final error mm, deg |")
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['rz0_deg']:.0f} | {r['tasks']} | {r['convergence_pct']:.1f} ({r['paper_convergence_pct']}) | "
+                     f"{r['convergence_loose_pct']:.1f} | {r['convergence_tenth_pct']:.1f} | "
+                     f"{r['path_length_m']:.2f} ({r['paper_path_length_m']}) | "
+                     f"{r['geodesic_integral_m2']:.3f} ({r['paper_geodesic_integral_m2']}) | "
+                     f"{r['final_error_t_mm']:.3f}, {r['final_error_r_deg']:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_tables(rows, out_dir) -> None:
+    out = Path(out_dir)
+    (out / "table_i.json").write_text(json.dumps(rows, indent=2) + "\n")
+    (out / "table_i.md").write_text(format_table(rows))
+    with (out / "table_i.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["rz0_deg"])
+        w.writeheader()
+        w.writerows(rows)

@@ -1,0 +1,112 @@
+"""The convergence sweep: grid, metrics, resume, workers, Ray, a killed worker."""
+
+import json
+import os
+import signal
+
+import numpy as np
+import pytest
+
+import mivs.sweep as sweep
+from mivs.cli import main
+from mivs.sweep import SweepConfig, grid_tasks, load_results, run_sweep, table_i
+
+SMALL = SweepConfig(grid=2, rz=(0, 20), max_iter=15)
+
+
+def _strip(results):
+    return sorted((json.dumps(r, sort_keys=True) for r in results))
+
+
+def test_grid_follows_the_paper_protocol():
+    tasks = grid_tasks(SweepConfig(grid=3, rz=(0, 30)))
+    assert len(tasks) == 2 * 27
+    corners = [t for t in tasks if t["grid"] == [2.0, 2.0, 1.0] and t["rz0"] == 0.0]
+    assert len(corners) == 1
+    centre = [t for t in tasks if t["grid"] == [0.0, 0.0, 0.0] and t["rz0"] == 30.0][0]
+    assert centre["start"] == [0.0, 0.0, -0.0, 0.0, 0.0, 30.0]
+    # x = 2 m at the desired height: the camera turns by 60 degrees to look at the target
+    side = [t for t in tasks if t["grid"] == [2.0, 0.0, 0.0] and t["rz0"] == 0.0][0]
+    assert np.linalg.norm(side["start"][3:]) == pytest.approx(60.0, abs=0.1)
+
+
+def test_table_metrics_on_hand_made_records():
+    recs = [
+        {"id": "a", "rz0": 0.0, "iterations": 5, "initial_error_t_m": 1.0, "final_error_t_m": 1e-4,
+         "final_error_r_deg": 0.01, "path_length_m": 1.2, "geodesic_integral_m2": 0.1},
+        {"id": "b", "rz0": 0.0, "iterations": 5, "initial_error_t_m": 1.0, "final_error_t_m": 5e-3,
+         "final_error_r_deg": 0.5, "path_length_m": 3.0, "geodesic_integral_m2": 0.9},
+        {"id": "c", "rz0": 0.0, "iterations": 0, "converged": False, "reason": "invalid start"},
+        {"id": "d", "rz0": 0.0, "iterations": 5, "initial_error_t_m": 1.0, "final_error_t_m": 2.0,
+         "final_error_r_deg": 50.0, "path_length_m": 5.0, "geodesic_integral_m2": 2.0},
+    ]
+    (row,) = table_i(recs)
+    assert row["convergence_pct"] == 25.0  # only a is under 1 mm and 0.1 deg
+    assert row["convergence_loose_pct"] == 50.0  # a and b under 1 cm and 1 deg
+    assert row["convergence_tenth_pct"] == 50.0
+    assert row["path_length_m"] == 1.2 and row["geodesic_integral_m2"] == 0.1
+    assert row["paper_convergence_pct"] == 26.7
+
+
+def test_small_sweep_end_to_end_and_identical_for_1_and_2_workers(tmp_path):
+    one = run_sweep(SMALL, tmp_path / "one", workers=1)
+    two = run_sweep(SMALL, tmp_path / "two", workers=2)
+    assert len(one["results"]) == 16
+    assert _strip(one["results"]) == _strip(two["results"])
+    for name in ("results.jsonl", "table_i.md", "table_i.csv", "table_i.json", "sweep.json"):
+        assert (tmp_path / "one" / name).stat().st_size > 0
+    assert [r["rz0_deg"] for r in one["table"]] == [0.0, 20.0]
+
+
+def test_resume_skips_finished_tasks_and_repairs_a_corrupt_file(tmp_path):
+    out = tmp_path / "sweep"
+    out.mkdir()
+    tasks = grid_tasks(SMALL)
+    kept = {"id": tasks[0]["id"], "rz0": tasks[0]["rz0"], "grid": tasks[0]["grid"], "start": tasks[0]["start"],
+            "converged": False, "reason": "sentinel from an earlier run", "iterations": 0}
+    (out / "results.jsonl").write_text(json.dumps(kept) + "\n" + '{"id": "rz0_0_0_1", "conv')  # cut mid-write
+    res = run_sweep(SMALL, out, workers=1)
+    assert res["bad_lines"] == ["line 2: JSONDecodeError"]
+    by_id = {r["id"]: r for r in res["results"]}
+    assert by_id[tasks[0]["id"]]["reason"] == "sentinel from an earlier run"  # not recomputed
+    good, bad = load_results(out / "results.jsonl")
+    assert not bad and len(good) == len(tasks)
+
+
+def test_a_killed_worker_loses_nothing(tmp_path, monkeypatch):
+    """SIGKILL one worker in the middle: its task is run again, every other result is kept."""
+    marker = tmp_path / "killed"
+    original = sweep.run_one
+    victim = grid_tasks(SMALL)[5]["id"]
+
+    def run_one(cfg, task):
+        if task["id"] == victim and not marker.exists():
+            marker.write_text("")
+            os.kill(os.getpid(), signal.SIGKILL)
+        return original(cfg, task)
+
+    monkeypatch.setattr(sweep, "run_one", run_one)
+    res = run_sweep(SMALL, tmp_path / "sweep", workers=2)
+    assert marker.exists()
+    assert len(res["results"]) == 16
+    assert all(r["reason"] != "worker died twice" for r in res["results"])
+    monkeypatch.setattr(sweep, "run_one", original)
+    clean = run_sweep(SMALL, tmp_path / "clean", workers=1)
+    assert _strip(res["results"]) == _strip(clean["results"])
+
+
+def test_ray_backend_gives_the_same_results(tmp_path):
+    pytest.importorskip("ray")
+    cfg = SweepConfig(grid=2, rz=(0,), max_iter=10)
+    local = run_sweep(cfg, tmp_path / "local", workers=1)
+    remote = run_sweep(cfg, tmp_path / "ray", backend="ray")
+    assert _strip(local["results"]) == _strip(remote["results"])
+
+
+def test_sweep_cli(tmp_path, capsys):
+    rc = main(["sweep", "--grid", "2", "--rz", "0", "--max-iter", "10", "--workers", "1", "--out", str(tmp_path)])
+    assert rc == 0
+    assert (tmp_path / "fig9.png").stat().st_size > 0
+    assert "| 0 | 8 |" in capsys.readouterr().out
+    assert main(["sweep", "--rz", "zero", "--out", str(tmp_path)]) == 2
+    assert main(["sweep", "--grid", "0", "--out", str(tmp_path)]) == 2
