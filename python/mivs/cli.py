@@ -1,4 +1,4 @@
-"""Command line: ``mivs demo``, ``mivs servo``, ``mivs compare``, ``mivs sweep``.
+"""Command line: ``mivs demo``, ``mivs servo``, ``mivs compare``, ``mivs sweep``, ``mivs figures``.
 
 Bad arguments print one line on stderr and exit with code 2; a task that does
 not converge is a normal outcome (exit 0, ``converged: false`` in result.json).
@@ -196,6 +196,24 @@ def _sweep(args) -> int:
     return 0
 
 
+def _figures(args) -> int:
+    from .figures import write_figures
+    from .tasks import TaskConfig
+
+    try:
+        out_dir = _out_dir(args.out)
+        texture = TaskConfig(texture=args.texture).texture_image()
+        domains = write_figures(out_dir, texture)
+    except ValueError as exc:
+        return _fail(str(exc))
+    except ImportError as exc:
+        return _fail(f"{exc}; install them with: pip install 'mivs[sim]'")
+    print(f"concave domain (Newton): t_x in [{domains['concave_domain_m'][0]:.3f}, "
+          f"{domains['concave_domain_m'][1]:.3f}] m; gradient ascent: [{domains['gradient_ascent_domain_m'][0]:.3f}, "
+          f"{domains['gradient_ascent_domain_m'][1]:.3f}] m; figures in {out_dir}/")
+    return 0
+
+
 def _compare(args, cfg) -> int:
     from .plots import plot_comparison
     from .tasks import comparison_table, run_comparison, write_comparison
@@ -225,7 +243,12 @@ def main(argv=None) -> int:
     _add_compare_arguments(compare)
     sweep = sub.add_parser("sweep", help="the convergence study of Section VI-A (Table I, Fig. 9)")
     _add_sweep_arguments(sweep)
+    figures = sub.add_parser("figures", help="the cost-function figures (Figs. 2, 4, Appendix)")
+    figures.add_argument("--texture", default="coffee")
+    figures.add_argument("--out", default="mivs-figures")
     args = parser.parse_args(argv)
+    if args.command == "figures":
+        return _figures(args)
     if args.command == "sweep":
         return _sweep(args)
 

@@ -1,0 +1,31 @@
+"""The cost-function studies (Figs. 2, 4 and the Appendix)."""
+
+import numpy as np
+
+from mivs.cli import main
+from mivs.figures import CONDITIONS, cost_profiles, derivative_profiles
+
+
+def test_fig2_every_mi_peaks_at_the_desired_pose():
+    t = np.linspace(-0.04, 0.04, 9)
+    prof = cost_profiles(t=t)
+    for condition in CONDITIONS:
+        p = prof[condition]
+        for name in ("MI_64", "MI_8", "MI_final"):
+            assert p["t"][np.argmax(p[name])] == 0.0, (condition, name)
+    nominal = prof["nominal"]
+    assert nominal["t"][np.argmin(nominal["SSD"])] == 0.0
+
+
+def test_fig4_the_gradient_ascent_domain_is_wider_than_the_concave_one():
+    d = derivative_profiles(t=np.linspace(-0.06, 0.06, 25))
+    i0 = int(np.argmin(np.abs(d["t"])))
+    assert d["concave"][i0] and d["ascent"].sum() > 2 * d["concave"].sum()
+    # Appendix: at the optimum the full Hessian is negative and the eq. (22) one positive
+    assert d["hessian"][i0] < 0 < d["hessian_eq22"][i0]
+
+
+def test_figures_cli_writes_the_figures(tmp_path):
+    assert main(["figures", "--out", str(tmp_path)]) == 0
+    for name in ("fig2_costs.png", "fig4_derivatives.png", "appendix_hessian.png"):
+        assert (tmp_path / name).stat().st_size > 0
