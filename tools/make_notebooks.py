@@ -101,6 +101,22 @@ print(format_table(res["table"]))
 plot_convergence_domain(res["results"], "fig9.png")
 plt.figure(figsize=(14, 4)); plt.imshow(plt.imread("fig9.png")); plt.axis("off");"""),
     ],
+    "05_multimodal_navigation.ipynb": [
+        new_markdown_cell("# Multimodal navigation (Section V-B, Fig. 8)\n\nReference images learned over a "
+                          "map, replayed over a satellite image of the same area (NASA Blue Marble)."),
+        new_code_cell(HEADER),
+        new_code_cell("""from mivs.textures import load_texture
+fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+ax[0].imshow(load_texture("map_mediterranean"), cmap="gray"); ax[0].set_title("map (learning)")
+ax[1].imshow(load_texture("satellite_mediterranean"), cmap="gray"); ax[1].set_title("satellite (navigation)");"""),
+        new_code_cell("""from mivs.navigation import NavigationConfig, run_navigation
+from mivs.plots import plot_navigation
+cfg = NavigationConfig(path="line", size=0.1 if QUICK else 0.5, max_iter_per_reference=40 if QUICK else 150)
+summary = run_navigation(cfg)
+print({k: summary[k] for k in ("converged", "final_error_t_m", "mean_path_distance_m", "max_path_distance_m")})
+plot_navigation(summary, "navigation.png")
+plt.figure(figsize=(14, 4)); plt.imshow(plt.imread("navigation.png")); plt.axis("off");"""),
+    ],
 }
 
 

@@ -1,4 +1,4 @@
-"""Command line: ``mivs demo``, ``mivs servo``, ``mivs compare``, ``mivs sweep``, ``mivs figures``.
+"""Command line: ``mivs demo``, ``servo``, ``compare``, ``sweep``, ``navigate``, ``figures``.
 
 Bad arguments print one line on stderr and exit with code 2; a task that does
 not converge is a normal outcome (exit 0, ``converged: false`` in result.json).
@@ -196,6 +196,36 @@ def _sweep(args) -> int:
     return 0
 
 
+def _navigate(args) -> int:
+    from .navigation import NavigationConfig, path_positions, run_navigation, write_navigation
+    from .plots import plot_navigation
+
+    cfg = NavigationConfig(learn_texture=args.learn_texture, texture=args.texture, path=args.path,
+                           method=args.method, renderer=args.renderer)
+    try:
+        out_dir = _out_dir(args.out)
+        n = len(path_positions(cfg))
+        sys.stderr.write(f"mivs: learning {n} reference images over {args.learn_texture}, replaying over "
+                         f"{args.texture} with {args.method}\n")
+
+        def progress(k, total, err):
+            sys.stderr.write(f"  reference {k}/{total}: error at switch {err * 1e3:.1f} mm\n")
+
+        summary = run_navigation(cfg, progress=progress)
+    except ValueError as exc:
+        return _fail(str(exc))
+    except (RuntimeError, ImportError) as exc:
+        return _fail(str(exc).splitlines()[0])
+    write_navigation(summary, out_dir)
+    plot_navigation(summary, out_dir / "navigation.png")
+    print(f"{'converged' if summary['converged'] else 'did not converge'}: {summary['completed_references']}/"
+          f"{summary['references']} references, final error {summary['final_error_t_m'] * 1e3:.1f} mm / "
+          f"{summary['final_error_r_deg']:.2f} deg, distance to the learned path mean "
+          f"{summary['mean_path_distance_m'] * 1e3:.1f} mm, max {summary['max_path_distance_m'] * 1e3:.1f} mm; "
+          f"outputs in {out_dir}/")
+    return 0
+
+
 def _figures(args) -> int:
     from .figures import write_figures
     from .tasks import TaskConfig
@@ -243,12 +273,21 @@ def main(argv=None) -> int:
     _add_compare_arguments(compare)
     sweep = sub.add_parser("sweep", help="the convergence study of Section VI-A (Table I, Fig. 9)")
     _add_sweep_arguments(sweep)
+    nav = sub.add_parser("navigate", help="learn a path over a map, replay it over a satellite image (Fig. 8)")
+    nav.add_argument("--learn-texture", default="map_mediterranean")
+    nav.add_argument("--texture", default="satellite_mediterranean")
+    nav.add_argument("--path", default="line", help="line, square, circle, or a file of 'x y' lines (m)")
+    nav.add_argument("--method", choices=("mi", "ssd"), default="mi")
+    nav.add_argument("--renderer", choices=("planar", "mujoco"), default="planar")
+    nav.add_argument("--out", default="mivs-navigate")
     figures = sub.add_parser("figures", help="the cost-function figures (Figs. 2, 4, Appendix)")
     figures.add_argument("--texture", default="coffee")
     figures.add_argument("--out", default="mivs-figures")
     args = parser.parse_args(argv)
     if args.command == "figures":
         return _figures(args)
+    if args.command == "navigate":
+        return _navigate(args)
     if args.command == "sweep":
         return _sweep(args)
 

@@ -113,3 +113,29 @@ def plot_convergence_domain(results, path, rz0=None) -> Path:
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return Path(path)
+
+
+def plot_navigation(summary, path) -> Path:
+    """Fig. 8 style: the learned and the replayed paths, and reference/current overlays."""
+    plt = _pyplot()
+    overlays = summary.get("_overlays", [])
+    fig = plt.figure(figsize=(4.5 + 3.2 * len(overlays), 4), constrained_layout=True)
+    grid = fig.add_gridspec(1, 1 + len(overlays))
+    ax = fig.add_subplot(grid[0, 0])
+    learned, traj = np.array(summary["learned"]), np.array(summary["trajectory"])
+    ax.plot(traj[:, 0], traj[:, 1], "g-", lw=1, label="replayed (satellite)")
+    ax.plot(learned[:, 0], learned[:, 1], "ro", ms=3, label="learned (map)")
+    ax.set(xlabel="x (m)", ylabel="y (m)", title="camera paths")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=7)
+    for k, (idx, ref, cur) in enumerate(overlays):
+        a = fig.add_subplot(grid[0, 1 + k])
+        rgb = np.zeros((*ref.shape, 3))
+        rgb[..., 0] = ref / 255.0  # reference (map) in red, current (satellite) in green
+        rgb[..., 1] = cur / 255.0
+        a.imshow(rgb)
+        a.set_title(f"reference {idx}: red = map, green = current", fontsize=8)
+        a.axis("off")
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return Path(path)

@@ -24,7 +24,7 @@ from .photometric import PhotometricServo
 from .servo import Safety, ServoResult, StopRule, TaskStopped, servo_loop, trajectory_metrics
 from .sim.common import DRAPE_RELIEF, NOISE_SIGMA, SPLIT_SHADOW
 from .sim.planar import PlanarScene, fronto_parallel_pose, visible_fraction
-from .textures import TEXTURES, load_image, load_texture
+from .textures import MULTIMODAL, TEXTURES, load_image, load_texture
 
 __all__ = ["METHODS", "PAPER_TASKS", "RENDERERS", "TaskConfig", "TaskOutcome", "check_task", "parse_start", "run_task"]
 
@@ -137,7 +137,7 @@ class TaskConfig:
         if isinstance(self.texture, np.ndarray):
             return self.texture
         p = Path(str(self.texture))
-        if not p.exists() and str(self.texture) in TEXTURES:
+        if not p.exists() and str(self.texture) in TEXTURES + MULTIMODAL:
             return load_texture(str(self.texture))
         return load_image(p)
 

@@ -8,10 +8,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-__all__ = ["TEXTURES", "load_image", "load_texture"]
+__all__ = ["MULTIMODAL", "TEXTURES", "load_image", "load_texture"]
 
 #: Names of the shipped textures.
 TEXTURES = ("camera", "coffee", "astronaut")
+#: The shipped multimodal pair: a map and a satellite image of the same area, same grid.
+MULTIMODAL = ("map_mediterranean", "satellite_mediterranean")
 
 
 def load_image(path) -> np.ndarray:
@@ -33,7 +35,7 @@ def load_image(path) -> np.ndarray:
 
 def load_texture(name: str = "camera") -> np.ndarray:
     """One of the shipped textures by name (see ``TEXTURES``), as uint8 (H, W)."""
-    if name not in TEXTURES:
-        raise ValueError(f"name: expected one of {', '.join(TEXTURES)}, got {name!r}")
+    if name not in TEXTURES + MULTIMODAL:
+        raise ValueError(f"name: expected one of {', '.join(TEXTURES + MULTIMODAL)}, got {name!r}")
     with resources.as_file(resources.files("mivs") / "data" / f"{name}.png") as p:
         return load_image(p)

@@ -1,0 +1,225 @@
+"""Visual-path navigation across modalities [DM11, Sec. V-B, Fig. 8].
+
+Learning: the camera follows a path over the MAP and records reference images
+with their poses. Navigation: the same gantry over the SATELLITE image of the
+same area, at the same scale, runs one MI servo task per reference image and
+switches to the next one when it is at rest (small motion per iteration for a
+few iterations, a criterion computed from the velocity, never from the true
+pose), converging on the last one.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ._validate import as_choice, as_positive
+from .camera import CameraIntrinsics
+from .geometry import expm_twist, pose_error
+from .mi import MIServo
+from .photometric import PhotometricServo
+from .servo import StopRule, TaskStopped, servo_loop
+from .sim.planar import PlanarScene, fronto_parallel_pose
+from .textures import load_image, load_texture
+
+__all__ = ["NavigationConfig", "learn_path", "path_positions", "run_navigation"]
+
+PATHS = ("line", "square", "circle")
+
+
+@dataclass
+class NavigationConfig:
+    learn_texture: object = "map_mediterranean"
+    texture: object = "satellite_mediterranean"
+    path: str = "line"  # line | square | circle | a file of "x y" lines (m)
+    method: str = "mi"  # mi | ssd
+    renderer: str = "planar"
+    width_m: float = 2.4
+    height: float = 1.0  # flight height above the surface (m)
+    spacing: float = 0.05  # between reference images (m)
+    size: float = 0.5  # path length (line), side (square) or diameter (circle), m
+    # Multimodal MI is far flatter than the map's own H* predicts: a larger gain (10 Newton
+    # steps of H* per second-period) and 16 bins (a smaller offset of MI's maximum) made the
+    # shipped pair converge; the paper gives no values for this experiment.
+    gain: float = 250.0
+    dt: float = 0.04
+    bins: int = 16
+    max_iter_per_reference: int = 150
+    max_iter_last: int = 600
+    rest_t: float = 2e-5  # switch when the motion per iteration stays below these
+    rest_r: float = 2e-3
+    patience: int = 5
+    tol_t: float = 0.05  # a navigation converged if its last pose is within this of the last reference
+    tol_r: float = 2.0
+    extra: dict = field(default_factory=dict)
+
+
+def path_positions(cfg: NavigationConfig) -> np.ndarray:
+    """(n, 2) positions (m) of the reference images on the plane, spacing cfg.spacing."""
+    if cfg.path not in PATHS:
+        p = Path(str(cfg.path))
+        if not p.is_file():
+            raise ValueError(f"path: expected {', '.join(PATHS)} or a file of 'x y' lines, got {cfg.path!r}")
+        try:
+            pts = np.loadtxt(p, ndmin=2)
+        except ValueError:
+            raise ValueError(f"path: {p} is not a file of 'x y' lines") from None
+        if pts.shape[1] != 2 or len(pts) < 2 or not np.isfinite(pts).all():
+            raise ValueError(f"path: {p} must hold at least two finite 'x y' lines")
+        return _resample(pts, cfg.spacing)
+    s = as_positive(cfg.size, "size")
+    if cfg.path == "line":
+        corners = np.array([[-s / 2, 0.0], [s / 2, 0.0]])
+    elif cfg.path == "square":
+        h = s / 2
+        corners = np.array([[-h, -h], [h, -h], [h, h], [-h, h], [-h, -h]])
+    else:
+        a = np.linspace(0, 2 * np.pi, 181)
+        corners = np.stack([s / 2 * np.cos(a), s / 2 * np.sin(a)], 1)
+    return _resample(corners, cfg.spacing)
+
+
+def _resample(pts: np.ndarray, spacing: float) -> np.ndarray:
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    n = max(2, int(round(s[-1] / as_positive(spacing, "spacing"))) + 1)
+    t = np.linspace(0.0, s[-1], n)
+    return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], 1)
+
+
+def _texture(value):
+    if isinstance(value, np.ndarray):
+        return value
+    p = Path(str(value))
+    if not p.exists():
+        try:
+            return load_texture(str(value))
+        except ValueError:
+            pass
+    return load_image(p)
+
+
+class _Scene:
+    """Planar or MuJoCo rendering of one texture, with the matching motion."""
+
+    def __init__(self, texture, cfg: NavigationConfig, camera: CameraIntrinsics):
+        self.mujoco = cfg.renderer == "mujoco"
+        if self.mujoco:
+            from .sim.mujoco_scene import GantryScene
+
+            self.scene = GantryScene(texture, cfg.width_m)
+        else:
+            self.scene = PlanarScene(texture, cfg.width_m, camera)
+
+    def place(self, pose):
+        if self.mujoco:
+            self.scene.set_pose(pose)
+        return self.pose(pose)
+
+    def pose(self, pose):
+        return self.scene.pose() if self.mujoco else pose
+
+    def render(self, pose):
+        return self.scene.render() if self.mujoco else self.scene.render(pose)
+
+    def render_at(self, pose):
+        return self.scene.render(pose)
+
+    def move(self, pose, v, dt):
+        if not self.mujoco:
+            return pose @ expm_twist(v * dt)
+        from .sim.mujoco_scene import JointLimitError
+
+        try:
+            self.scene.apply_twist(v, dt)
+        except JointLimitError as exc:
+            raise TaskStopped(str(exc), pose=self.scene.pose()) from None
+        return self.scene.pose()
+
+    def close(self):
+        if self.mujoco:
+            self.scene.close()
+
+
+def learn_path(cfg: NavigationConfig, camera: CameraIntrinsics):
+    """Reference images over the learning texture: (poses, images)."""
+    scene = _Scene(_texture(cfg.learn_texture), cfg, camera)
+    try:
+        poses = [fronto_parallel_pose(cfg.height, x, y) for x, y in path_positions(cfg)]
+        images = [scene.render_at(p) for p in poses]
+    finally:
+        scene.close()
+    return poses, images
+
+
+def run_navigation(cfg: NavigationConfig, progress=None) -> dict:
+    """Learns the path on one texture and replays it on the other; a JSON-ready summary
+    with ``"trajectory"`` (camera centres) and per-reference records."""
+    as_choice(cfg.method, "method", ("mi", "ssd"))
+    as_choice(cfg.renderer, "renderer", ("planar", "mujoco"))
+    camera = CameraIntrinsics.from_fovy(60.0, 320, 240)
+    poses, refs = learn_path(cfg, camera)
+    scene = _Scene(_texture(cfg.texture), cfg, camera)
+    records, trajectory, overlays = [], [], []
+    try:
+        pose = scene.place(poses[0])
+        trajectory.append(pose[:3, 3].copy())
+        for k, (goal, ref) in enumerate(zip(poses, refs)):
+            last = k == len(poses) - 1
+            law = (MIServo(ref, camera, depth=cfg.height, bins=cfg.bins, gain=cfg.gain) if cfg.method == "mi"
+                   else PhotometricServo(ref, camera, depth=cfg.height, gain=cfg.gain))
+            stop = StopRule(max_iter=cfg.max_iter_last if last else cfg.max_iter_per_reference, tol_t=0.0,
+                            tol_r=0.0, stop_on_success=False, rest_t=cfg.rest_t, rest_r=cfg.rest_r,
+                            patience=cfg.patience)
+            res = servo_loop(scene.render, law, pose, goal, dt=cfg.dt, stop=stop, move=scene.move)
+            pose = res.poses[-1]
+            trajectory.extend(p[:3, 3].copy() for p in res.poses[1:])
+            et, er = pose_error(pose, goal)
+            records.append({"reference": k, "goal_xy_m": [float(goal[0, 3]), float(goal[1, 3])],
+                            "error_at_switch_t_m": et, "error_at_switch_r_deg": er, "iterations": res.iterations,
+                            "reason": res.reason})
+            if k in (0, len(poses) // 2, len(poses) - 1):
+                overlays.append((k, ref, scene.render(pose)))
+            if progress:
+                progress(k + 1, len(poses), et)
+            if res.reason not in ("at rest within tolerance", "at rest outside tolerance (local optimum)",
+                                  "iteration limit"):
+                break  # the gantry stopped or the law failed
+    finally:
+        scene.close()
+    learned = np.array([p[:3, 3] for p in poses])
+    traj = np.array(trajectory)
+    dist = _distance_to_polyline(traj[:, :2], learned[:, :2])
+    final_t, final_r = records[-1]["error_at_switch_t_m"], records[-1]["error_at_switch_r_deg"]
+    completed = len(records) == len(poses)
+    return {
+        "converged": bool(completed and final_t < cfg.tol_t and final_r < cfg.tol_r),
+        "references": len(poses), "completed_references": len(records),
+        "final_error_t_m": final_t, "final_error_r_deg": final_r,
+        "mean_path_distance_m": float(dist.mean()), "max_path_distance_m": float(dist.max()),
+        "mean_error_at_switch_m": float(np.mean([r["error_at_switch_t_m"] for r in records])),
+        "per_reference": records,
+        "config": {k: (v if not isinstance(v, np.ndarray) else "<array>") for k, v in asdict(cfg).items()},
+        "trajectory": traj.tolist(), "learned": learned.tolist(), "_overlays": overlays,
+    }
+
+
+def _distance_to_polyline(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    a, b = poly[:-1], poly[1:]
+    ab = b - a
+    denom = np.maximum((ab * ab).sum(1), 1e-18)
+    out = np.full(len(points), np.inf)
+    for i in range(len(a)):
+        t = np.clip(((points - a[i]) @ ab[i]) / denom[i], 0.0, 1.0)
+        out = np.minimum(out, np.linalg.norm(points - (a[i] + t[:, None] * ab[i]), axis=1))
+    return out
+
+
+def write_navigation(summary: dict, out_dir) -> Path:
+    out = Path(out_dir)
+    data = {k: v for k, v in summary.items() if not k.startswith("_")}
+    (out / "result.json").write_text(json.dumps(data, indent=2) + "\n")
+    return out / "result.json"

@@ -1,0 +1,43 @@
+"""Multimodal visual-path navigation: learned over the map, replayed over the satellite image."""
+
+import json
+
+import numpy as np
+import pytest
+
+from mivs.cli import main
+from mivs.navigation import NavigationConfig, path_positions, run_navigation
+
+
+def test_paths_are_resampled_at_the_spacing(tmp_path):
+    line = path_positions(NavigationConfig(path="line", size=0.5, spacing=0.05))
+    assert len(line) == 11 and np.allclose(np.diff(line[:, 0]), 0.05)
+    square = path_positions(NavigationConfig(path="square", size=0.4, spacing=0.05))
+    assert np.allclose(square[0], square[-1])
+    f = tmp_path / "path.txt"
+    f.write_text("0 0\n0.1 0\n0.1 0.1\n")
+    assert len(path_positions(NavigationConfig(path=str(f), spacing=0.05))) == 5
+    f.write_text("not a path\n")
+    with pytest.raises(ValueError, match="path"):
+        path_positions(NavigationConfig(path=str(f)))
+    with pytest.raises(ValueError, match="path"):
+        path_positions(NavigationConfig(path="zigzag"))
+
+
+def test_mi_replays_the_map_path_over_the_satellite_image_and_ssd_does_not():
+    mi = run_navigation(NavigationConfig(path="line", method="mi"))
+    ssd = run_navigation(NavigationConfig(path="line", method="ssd"))
+    assert mi["converged"] and mi["completed_references"] == mi["references"]
+    assert mi["final_error_t_m"] < 0.05 and mi["mean_path_distance_m"] < 0.05
+    assert not ssd["converged"]
+    assert ssd["final_error_t_m"] > 10 * mi["final_error_t_m"]
+
+
+def test_navigate_cli_writes_its_outputs(tmp_path, capsys):
+    rc = main(["navigate", "--path", "line", "--out", str(tmp_path)])
+    assert rc == 0
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert {"converged", "per_reference", "mean_path_distance_m", "max_path_distance_m"} <= set(result)
+    assert all({"error_at_switch_t_m", "error_at_switch_r_deg"} <= set(r) for r in result["per_reference"])
+    assert (tmp_path / "navigation.png").stat().st_size > 0
+    assert main(["navigate", "--path", "/no/such/path.txt", "--out", str(tmp_path)]) == 2
