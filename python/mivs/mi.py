@@ -24,6 +24,7 @@ from ._validate import (
 from .camera import CameraIntrinsics
 
 __all__ = [
+    "CoarseToFineServo",
     "PREFILTER_SIGMA",
     "PREFILTER_SIZE",
     "MIServo",
@@ -40,19 +41,19 @@ PREFILTER_SIGMA = 1.0
 HESSIAN_RANK_TOLERANCE = 1e-9
 
 
-def prefilter(image: np.ndarray) -> np.ndarray:
-    """5x5 Gaussian filter (sigma 1 px, replicated border) of a float64 image.
+def prefilter_size(sigma: float) -> int:
+    """Side of the Gaussian kernel: the paper's 5 for sigma = 1, 2 ceil(3 sigma) + 1 otherwise."""
+    return PREFILTER_SIZE if sigma == PREFILTER_SIGMA else 2 * int(np.ceil(3.0 * sigma)) + 1
+
+
+def prefilter(image: np.ndarray, sigma: float = PREFILTER_SIGMA) -> np.ndarray:
+    """Gaussian filter of a float64 image (5x5, sigma 1 px by default; replicated border).
 
     The result is clipped to [0, 255]: the kernel's weights sum to one only up to
     rounding, so a saturated image could otherwise come out at 255 + 3e-14.
     """
-    out = cv2.GaussianBlur(
-        image,
-        (PREFILTER_SIZE, PREFILTER_SIZE),
-        sigmaX=PREFILTER_SIGMA,
-        sigmaY=PREFILTER_SIGMA,
-        borderType=cv2.BORDER_REPLICATE,
-    )
+    k = prefilter_size(sigma)
+    out = cv2.GaussianBlur(image, (k, k), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REPLICATE)
     return np.clip(out, 0.0, 255.0, out=out)
 
 
@@ -138,6 +139,9 @@ class MIServo:
         the desired pose (about 0.1 to 1 mm at 1 m here, see the README).
         Subtracting the gradient at the desired image, computed once, makes the
         desired pose the fixed point of the law.
+    prefilter_sigma : float
+        Standard deviation (px) of the Gaussian prefilter: 1 (5x5, the paper) by
+        default; the coarse levels of ``CoarseToFineServo`` use larger ones.
 
     Raises
     ------
@@ -166,9 +170,11 @@ class MIServo:
         *,
         mask=None,
         debias: bool = False,
+        prefilter_sigma: float = PREFILTER_SIGMA,
     ) -> None:
         ref = as_image(reference, "reference")
         self.debias = bool(debias)
+        self.prefilter_sigma = as_positive(prefilter_sigma, "prefilter_sigma")
         self.camera = as_camera(camera)
         self.depth = as_depth(depth)
         self.bins = as_bins(bins)
@@ -181,7 +187,7 @@ class MIServo:
         mask_u8 = as_mask(mask, ref.shape)
         # Pixels whose prefiltered value depends on the replicated border do not
         # move with the scene; they are left out with those lacking a central difference.
-        self.border = 1 + (PREFILTER_SIZE // 2 if self.prefilter else 0)
+        self.border = 1 + (prefilter_size(self.prefilter_sigma) // 2 if self.prefilter else 0)
         self.reference = self._filter(ref)
         c = self.camera
         self._kernel = _core.MIKernel(
@@ -260,7 +266,7 @@ class MIServo:
     # -- helpers --------------------------------------------------------------------
 
     def _filter(self, image: np.ndarray) -> np.ndarray:
-        return _prefilter(image) if self.prefilter else image
+        return _prefilter(image, self.prefilter_sigma) if self.prefilter else image
 
     def _prepare(self, image) -> np.ndarray:
         img = as_image(image, "image")
@@ -273,3 +279,51 @@ class MIServo:
             f"prefilter={self.prefilter}, hessian={self.hessian_law!r}, gain={self.gain}, "
             f"debias={self.debias})"
         )
+
+
+class CoarseToFineServo:
+    """MI servoing through a schedule of prefilter widths (an addition to the paper).
+
+    Each level is an ``MIServo`` (eq. 21, its own H*) on images blurred by one of
+    ``sigmas`` (px), widest first. The law moves to the next level when the camera
+    is at rest at the current one: the motion per iteration ``|v| dt`` stays below
+    ``rest`` (m, rad, on the twist norm) for ``patience`` iterations. The switch
+    uses the velocity only, never the true pose; the last level is the paper's.
+    ``switch_iterations`` records when each switch happened.
+    """
+
+    def __init__(self, reference, camera: CameraIntrinsics, depth: float = 1.0, gain: float = 1.0,
+                 sigmas=(8.0, 4.0, 2.0, 1.0), dt: float = 1.0, rest: float = 2e-5, patience: int = 3,
+                 max_level_iterations: int = 150, **options) -> None:
+        if len(sigmas) == 0:
+            raise ValueError("sigmas: expected at least one level")
+        self.levels = [MIServo(reference, camera, depth=depth, gain=gain, prefilter_sigma=s, **options)
+                       for s in sigmas]
+        self.sigmas = tuple(float(s) for s in sigmas)
+        self.dt = as_positive(dt, "dt")
+        self.rest = as_positive(rest, "rest")
+        self.patience = int(patience)
+        self.max_level_iterations = int(max_level_iterations)
+        self.level = 0
+        self._still = 0
+        self._iterations_here = 0
+        self.iteration = 0
+        self.switch_iterations: list[int] = []
+
+    def velocity(self, image) -> np.ndarray:
+        self.iteration += 1
+        self._iterations_here += 1
+        v = self.levels[self.level].velocity(image)
+        last = self.level == len(self.levels) - 1
+        if not last:
+            self._still = self._still + 1 if np.linalg.norm(v) * self.dt < self.rest else 0
+            if self._still >= self.patience or self._iterations_here >= self.max_level_iterations:
+                self.level += 1
+                self._still = 0
+                self._iterations_here = 0
+                self.switch_iterations.append(self.iteration)
+                v = self.levels[self.level].velocity(image)
+        return v
+
+    def mutual_information(self, image) -> float:
+        return self.levels[-1].mutual_information(image)

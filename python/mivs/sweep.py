@@ -136,6 +136,13 @@ def _ray_run(cfg, todo, address, on_result):
                        "converged": False, "reason": f"worker failed: {type(exc).__name__}", "iterations": 0})
 
 
+def compare_sweeps(a: list[dict], b: list[dict]) -> dict:
+    """Per-task agreement of two sweeps over the same grid (e.g. planar vs MuJoCo)."""
+    bb = {r["id"]: r for r in b}
+    same = [(_ok(r, STRICT) == _ok(bb[r["id"]], STRICT)) for r in a if r["id"] in bb]
+    return {"tasks": len(same), "agreement_pct": 100.0 * sum(same) / max(len(same), 1)}
+
+
 def run_sweep(cfg: SweepConfig, out_dir, *, workers: int = 1, backend: str = "local", address=None,
               progress=None) -> dict:
     """Runs (or resumes) a sweep; returns {"results": [...], "table": [...], "bad_lines": [...]}."""

@@ -19,7 +19,7 @@ from ._validate import as_bins, as_choice, as_positive
 from .camera import CameraIntrinsics
 from .geometry import expm_twist, pose_error, pose_from_offset
 from .baselines import HybridServo, SiftServo
-from .mi import MIServo
+from .mi import CoarseToFineServo, MIServo
 from .photometric import PhotometricServo
 from .servo import Safety, ServoResult, StopRule, TaskStopped, servo_loop, trajectory_metrics
 from .sim.common import DRAPE_RELIEF, NOISE_SIGMA, SPLIT_SHADOW
@@ -28,7 +28,9 @@ from .textures import MULTIMODAL, TEXTURES, load_image, load_texture
 
 __all__ = ["METHODS", "PAPER_TASKS", "RENDERERS", "TaskConfig", "TaskOutcome", "check_task", "parse_start", "run_task"]
 
-METHODS = ("mi", "ssd", "sift", "hybrid")
+METHODS = ("mi", "ssd", "sift", "hybrid", "mi-c2f")
+#: Prefilter widths (px) of the coarse-to-fine MI law "mi-c2f" (ours, not the paper's).
+C2F_SIGMAS = (8.0, 4.0, 2.0, 1.0)
 RENDERERS = ("mujoco", "planar")
 SCENES = ("plane", "drape")
 PERTURBATIONS = ("none", "lights", "spotlight", "split", "occlusion", "noise")
@@ -252,6 +254,15 @@ def _law(cfg: TaskConfig, reference, camera):
             return f"MI collapse (MI = {mi:.4f} < {floor:.4f})" if mi < floor else None
 
         return law, law.mutual_information, check
+    if cfg.method == "mi-c2f":
+        law = CoarseToFineServo(reference, camera, depth=cfg.distance, gain=cfg.gain, sigmas=C2F_SIGMAS, dt=cfg.dt,
+                                bins=cfg.bins, debias=cfg.debias)
+        floor = MI_COLLAPSE * law.mutual_information(reference)
+
+        def check_c2f(image, v, mi):
+            return f"MI collapse (MI = {mi:.4f} < {floor:.4f})" if mi < floor else None
+
+        return law, law.mutual_information, check_c2f
     if cfg.method == "ssd":
         law = PhotometricServo(reference, camera, depth=cfg.distance, gain=cfg.gain, mu=cfg.mu)
         return law, law.cost, None
@@ -314,6 +325,8 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
                          check=check, progress=progress, safety=safety)
         if getattr(law, "switch_iteration", None) is not None:
             res.events["switch_iteration"] = law.switch_iteration
+        if getattr(law, "switch_iterations", None):
+            res.events["switch_iterations"] = list(law.switch_iterations)
         final = sim.render(res.poses[-1])
     finally:
         sim.close()

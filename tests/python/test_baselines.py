@@ -9,7 +9,7 @@ import mivs
 from mivs.baselines import MIN_MATCHES, HybridServo, SiftServo
 from mivs.cli import main
 from mivs.servo import TaskStopped
-from mivs.tasks import PAPER_TASKS, TaskConfig, run_comparison, run_task
+from mivs.tasks import METHODS, PAPER_TASKS, TaskConfig, run_comparison, run_task
 
 EASY = (0.03, -0.02, 0.02, 2.0, -2.0, 3.0)
 
@@ -64,9 +64,9 @@ def test_compare_writes_its_outputs(tmp_path, capsys):
                "--out", str(tmp_path)])
     assert rc == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
-    for method in ("mi", "ssd", "sift", "hybrid"):
+    for method in METHODS:  # the paper's four and ours
         assert {"converged", "reason", "iterations", "final_error_t_m", "final_error_r_deg", "path_length_m",
                 "geodesic_integral_m2"} <= set(summary[method])
-    assert (tmp_path / "summary.md").read_text().count("\n") == 6
+    assert (tmp_path / "summary.md").read_text().count("\n") == 2 + len(METHODS)
     assert (tmp_path / "comparison.png").stat().st_size > 0
     assert "| sift |" in capsys.readouterr().out
