@@ -227,18 +227,55 @@ def _navigate(args) -> int:
     return 0
 
 
+def _figures_from(sources, out_dir) -> list:
+    """Figures from earlier outputs: result.json (Fig. 5/6), summary.json (Fig. 11), results.jsonl (Fig. 9)."""
+    import json as _json
+
+    from .plots import plot_comparison_summary, plot_convergence_domain, plot_history
+    from .sweep import load_results
+
+    made = []
+    for src in sources:
+        d = Path(src)
+        if not d.is_dir():
+            raise ValueError(f"from: no such folder: {d}")
+        tag = d.name or "run"
+        found = False
+        if (d / "result.json").is_file():
+            data = _json.loads((d / "result.json").read_text())
+            if "history" in data:
+                made.append(plot_history(data["history"], data.get("method", "mi"), out_dir / f"fig5_{tag}.png"))
+                found = True
+        if (d / "summary.json").is_file():
+            made.append(plot_comparison_summary(_json.loads((d / "summary.json").read_text()),
+                                                out_dir / f"fig11_{tag}.png"))
+            found = True
+        if (d / "results.jsonl").is_file():
+            good, _ = load_results(d / "results.jsonl")
+            results = list(good.values())
+            for rz in sorted({r["rz0"] for r in results}):
+                made.append(plot_convergence_domain(results, out_dir / f"fig9_{tag}_rz{rz:.0f}.png", rz0=rz))
+            found = True
+        if not found:
+            raise ValueError(f"from: {d} holds no result.json, summary.json or results.jsonl")
+    return made
+
+
 def _figures(args) -> int:
     from .figures import write_figures
     from .tasks import TaskConfig
 
     try:
         out_dir = _out_dir(args.out)
+        made = _figures_from(args.sources, out_dir)
         texture = TaskConfig(texture=args.texture).texture_image()
         domains = write_figures(out_dir, texture)
     except ValueError as exc:
         return _fail(str(exc))
     except ImportError as exc:
         return _fail(f"{exc}; install them with: pip install 'mivs[sim]'")
+    for p in made:
+        print(f"summary figure: {p}")
     print(f"concave domain (Newton): t_x in [{domains['concave_domain_m'][0]:.3f}, "
           f"{domains['concave_domain_m'][1]:.3f}] m; gradient ascent: [{domains['gradient_ascent_domain_m'][0]:.3f}, "
           f"{domains['gradient_ascent_domain_m'][1]:.3f}] m; figures in {out_dir}/")
@@ -283,6 +320,8 @@ def main(argv=None) -> int:
     nav.add_argument("--out", default="mivs-navigate")
     figures = sub.add_parser("figures", help="the cost-function figures (Figs. 2, 4, Appendix)")
     figures.add_argument("--texture", default="coffee")
+    figures.add_argument("--from", dest="sources", nargs="*", default=[],
+                         help="output folders of earlier servo, compare or sweep runs to summarise (Figs. 5, 6, 9, 11)")
     figures.add_argument("--out", default="mivs-figures")
     args = parser.parse_args(argv)
     if args.command == "figures":

@@ -18,10 +18,23 @@ def _pyplot():
 
 def plot_errors(outcome, path) -> Path:
     """Fig. 5 style: translation error components, rotation error, velocities, MI (or SSD)."""
-    plt = _pyplot()
-    res, cfg = outcome.result, outcome.config
-    t = np.arange(len(res.poses)) * cfg.dt
+    return plot_history(history(outcome), outcome.config.method, path)
+
+
+def history(outcome) -> dict:
+    """The per-iteration record of a task as JSON-ready lists (stored in result.json)."""
+    res = outcome.result
     comp = res.error_components(outcome.w_T_cd)
+    return {"dt": outcome.config.dt, "error_t_m": list(map(float, res.errors_t)),
+            "error_r_deg": list(map(float, res.errors_r)), "error_components": comp.tolist(),
+            "velocity": [list(map(float, v)) for v in res.velocities], "cost": list(map(float, res.costs)),
+            "converged": bool(res.converged), "reason": res.reason}
+
+
+def plot_history(h: dict, method: str, path) -> Path:
+    plt = _pyplot()
+    comp = np.array(h["error_components"])
+    t = np.arange(len(comp)) * h["dt"]
     fig, ax = plt.subplots(2, 2, figsize=(10, 6.5), constrained_layout=True)
     for k, name in enumerate("xyz"):
         ax[0, 0].plot(t, comp[:, k], label=f"t{name}")
@@ -29,11 +42,11 @@ def plot_errors(outcome, path) -> Path:
     ax[0, 0].legend()
     for k, name in enumerate("xyz"):
         ax[0, 1].plot(t, comp[:, 3 + k], label=f"r{name}")
-    ax[0, 1].plot(t, res.errors_r, "k--", label="|r|")
+    ax[0, 1].plot(t, h["error_r_deg"], "k--", label="|r|")
     ax[0, 1].set(title="rotation error (deg)", xlabel="time (s)")
     ax[0, 1].legend()
-    if res.velocities:
-        vel = np.array(res.velocities)
+    if h["velocity"]:
+        vel = np.array(h["velocity"])
         tv = t[: len(vel)]
         for k, name in enumerate(("vx", "vy", "vz")):
             ax[1, 0].plot(tv, vel[:, k], label=f"{name} (m/s)")
@@ -41,12 +54,28 @@ def plot_errors(outcome, path) -> Path:
             ax[1, 0].plot(tv, vel[:, 3 + k], "--", label=f"{name} (rad/s)")
         ax[1, 0].legend(fontsize=7, ncol=2)
     ax[1, 0].set(title="camera velocity", xlabel="time (s)")
-    if res.costs:
-        ax[1, 1].plot(t[: len(res.costs)], res.costs)
-    ax[1, 1].set(title="MI (nats)" if cfg.method == "mi" else "cost", xlabel="time (s)")
-    et, er = res.final_error
-    fig.suptitle(f"{cfg.method}: {'converged' if res.converged else 'not converged'} ({res.reason}); "
-                 f"final {et * 1e3:.3g} mm, {er:.3g} deg")
+    if h["cost"]:
+        ax[1, 1].plot(t[: len(h["cost"])], h["cost"])
+    ax[1, 1].set(title="MI (nats)" if method.startswith("mi") or method == "hybrid" else "cost", xlabel="time (s)")
+    fig.suptitle(f"{method}: {'converged' if h['converged'] else 'not converged'} ({h['reason']}); "
+                 f"final {h['error_t_m'][-1] * 1e3:.3g} mm, {h['error_r_deg'][-1]:.3g} deg")
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_comparison_summary(summary: dict, path) -> Path:
+    """Fig. 11's tables as bars, from a ``mivs compare`` summary.json."""
+    plt = _pyplot()
+    methods = [m for m in summary if m != "config"]
+    fig, ax = plt.subplots(1, 3, figsize=(12, 3.2), constrained_layout=True)
+    for a, key, label in zip(ax, ("final_error_t_m", "path_length_m", "geodesic_integral_m2"),
+                             ("final error (m)", "path length (m)", "geodesic integral (m^2)")):
+        vals = [summary[m][key] for m in methods]
+        a.bar(methods, vals, color=["g" if summary[m]["converged"] else "r" for m in methods])
+        a.set(title=label)
+        if key == "final_error_t_m":
+            a.set_yscale("log")
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return Path(path)

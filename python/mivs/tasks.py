@@ -361,8 +361,11 @@ def summarize(out: TaskOutcome) -> dict:
 
 
 def write_summary(out: TaskOutcome, directory) -> Path:
+    """result.json: the summary, and the per-iteration history that `mivs figures --from` plots."""
+    from .plots import history
+
     path = Path(directory) / "result.json"
-    path.write_text(json.dumps(out.summary, indent=2) + "\n")
+    path.write_text(json.dumps({**out.summary, "history": history(out)}, indent=2) + "\n")
     return path
 
 

@@ -29,3 +29,15 @@ def test_figures_cli_writes_the_figures(tmp_path):
     assert main(["figures", "--out", str(tmp_path)]) == 0
     for name in ("fig2_costs.png", "fig4_derivatives.png", "appendix_hessian.png"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_figures_from_earlier_outputs(tmp_path):
+    servo, compare, sweep = tmp_path / "servo", tmp_path / "compare", tmp_path / "sweep"
+    assert main(["servo", "--renderer", "planar", "--max-iter", "10", "--out", str(servo)]) == 0
+    assert main(["compare", "--renderer", "planar", "--max-iter", "5", "--out", str(compare)]) == 0
+    assert main(["sweep", "--grid", "2", "--rz", "0", "--max-iter", "5", "--workers", "1", "--out", str(sweep)]) == 0
+    out = tmp_path / "figs"
+    assert main(["figures", "--from", str(servo), str(compare), str(sweep), "--out", str(out)]) == 0
+    for name in ("fig5_servo.png", "fig11_compare.png", "fig9_sweep_rz0.png", "fig2_costs.png"):
+        assert (out / name).stat().st_size > 0, name
+    assert main(["figures", "--from", str(tmp_path / "nothing"), "--out", str(out)]) == 2

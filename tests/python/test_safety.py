@@ -81,3 +81,33 @@ def test_soak_10000_planar_iterations_do_not_grow_memory():
         rss.append(_rss_mib())
     print(f"RSS after each task (MiB): {', '.join(f'{r:.1f}' for r in rss)}")
     assert rss[-1] - rss[1] < 4.0
+
+
+def test_results_do_not_depend_on_opencv_threads():
+    """The prefilter (OpenCV) with 1 and 2 threads, then the whole velocity: bit-identical."""
+    import cv2
+
+    camera = mivs.CameraIntrinsics.from_fovy(60, 320, 240)
+    scene = PlanarScene(load_texture("coffee"), 2.4, camera)
+    ref, img = scene.render(DESIRED), scene.render(START)
+    before = cv2.getNumThreads()
+    try:
+        out = []
+        for threads in (1, 2):
+            cv2.setNumThreads(threads)
+            servo = mivs.MIServo(ref, camera)
+            out.append((servo.velocity(img), servo.hessian_at_desired, mivs.prefilter(img)))
+    finally:
+        cv2.setNumThreads(before)
+    for a, b in zip(*out):
+        assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("renderer", ["planar", pytest.param("mujoco", marks=pytest.mark.sim)])
+def test_a_task_run_twice_gives_identical_numbers(renderer):
+    from mivs.tasks import PAPER_TASKS, TaskConfig, run_task
+
+    keys = ("iterations", "final_error_t_m", "final_error_r_deg", "path_length_m", "geodesic_integral_m2", "reason")
+    runs = [run_task(TaskConfig(renderer=renderer, start=PAPER_TASKS["nominal"], max_iter=40)).summary
+            for _ in range(2)]
+    assert [r[k] for k in keys for r in runs[:1]] == [r[k] for k in keys for r in runs[1:]]
