@@ -41,3 +41,10 @@ def test_navigate_cli_writes_its_outputs(tmp_path, capsys):
     assert all({"error_at_switch_t_m", "error_at_switch_r_deg"} <= set(r) for r in result["per_reference"])
     assert (tmp_path / "navigation.png").stat().st_size > 0
     assert main(["navigate", "--path", "/no/such/path.txt", "--out", str(tmp_path)]) == 2
+
+
+@pytest.mark.sim
+def test_navigation_on_the_mujoco_gantry():
+    pytest.importorskip("mujoco")
+    s = run_navigation(NavigationConfig(path="line", renderer="mujoco"))
+    assert s["converged"] and s["mean_path_distance_m"] < 0.05
