@@ -20,9 +20,8 @@ import time
 from pathlib import Path
 
 import cv2
-import numpy as np
-
 import mivs
+import numpy as np
 from mivs.sim import PlanarScene, fronto_parallel_pose
 from mivs.textures import load_texture
 
@@ -132,7 +131,7 @@ def main(argv=None):
     print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cpus, "
           f"Python {platform.python_version()}, numpy {np.__version__}, mivs {mivs.__version__}")
     print(f"images 320x240 ({servo.pixel_count} pixels used), single-threaded, median of {n} runs\n")
-    print(f"| work | ms |\n|---|---|")
+    print("| work | ms |\n|---|---|")
     for name, ms in rows:
         print(f"| {name} | {ms:.3f} |")
     grad = rows[1][1]

@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
 import mivs
+import numpy as np
 from mivs.servo import StopRule, servo_loop
 from mivs.sim import PlanarScene, fronto_parallel_pose
 from mivs.textures import TEXTURES, load_texture

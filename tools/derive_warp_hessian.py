@@ -1,4 +1,5 @@
 import sympy as sp
+
 x,y,iz = sp.symbols('x y iz')  # iz = 1/Z
 d = 1/iz
 vx,vy,vz,wx,wy,wz,e = sp.symbols('vx vy vz wx wy wz e')

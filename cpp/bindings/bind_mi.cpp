@@ -45,13 +45,13 @@ void bind_mi(py::module_& m) {
   py::class_<mivs::MIKernel>(m, "MIKernel", kKernelDoc)
       .def(py::init([](const ImageRef& reference, std::optional<mivs::RowMatrixXu8> mask,
                        double px, double py, double u0, double v0, double depth, int bins,
-                       int border) {
+                       int border, std::optional<mivs::RowMatrixXd> depth_map) {
              return mivs::MIKernel(reference, mask, mivs::Intrinsics{px, py, u0, v0}, depth, bins,
-                                   border);
+                                   border, depth_map);
            }),
            py::arg("reference"), py::arg("mask") = py::none(), py::kw_only(), py::arg("px"),
            py::arg("py"), py::arg("u0"), py::arg("v0"), py::arg("depth"), py::arg("bins") = 8,
-           py::arg("border") = mivs::kBorder)
+           py::arg("border") = mivs::kBorder, py::arg("depth_map") = py::none())
       .def(
           "value",
           [](const mivs::MIKernel& k, const ImageRef& image) {

@@ -138,7 +138,7 @@ struct ArraySource {
 /// the intensity at a fixed pixel from the image's own gradients.
 struct CameraSource {
   CameraSource(const ImageRef& image, const std::vector<Pixel>& pixels, const Intrinsics& cam,
-               Scalar inv_z, int n_bins)
+               Scalar inv_z, const std::vector<Scalar>& inv_depth, int n_bins)
       : img(image.data()),
         stride(image.outerStride()),
         pixels(pixels),
@@ -146,6 +146,7 @@ struct CameraSource {
         inv_px(1.0 / cam.px),
         inv_py(1.0 / cam.py),
         inv_z(inv_z),
+        inv_depth(inv_depth.empty() ? nullptr : inv_depth.data()),
         scale(n_bins / kMaxIntensity) {}
 
   const Scalar* img;
@@ -153,7 +154,10 @@ struct CameraSource {
   const std::vector<Pixel>& pixels;
   const Intrinsics& cam;
   Scalar inv_px, inv_py, inv_z;
+  const Scalar* inv_depth;  // per-pixel 1/Z, or nullptr for the constant inv_z
   Scalar scale;  // Nc / 255
+
+  Scalar inv_z_of(Eigen::Index k) const { return inv_depth != nullptr ? inv_depth[k] : inv_z; }
 
   Eigen::Index size() const { return static_cast<Eigen::Index>(pixels.size()); }
   Scalar image(Eigen::Index k) const { return img[pixels[k].r * stride + pixels[k].c]; }
@@ -163,11 +167,12 @@ struct CameraSource {
   void jacobian(Eigen::Index k, Scalar* out) const {
     const Pixel p = pixels[k];
     const PixelGradient d = gradient_at(img, stride, p.r, p.c);
-    image_jacobian(d.du * cam.px, d.dv * cam.py, x_of(p), y_of(p), inv_z, out);
+    image_jacobian(d.du * cam.px, d.dv * cam.py, x_of(p), y_of(p), inv_z_of(k), out);
   }
 
   /// h += w J^T J + c (Ix Gx + Iy Gy + L^T nabla^2 I L), the exact eq. (20)
-  /// terms. With J = -s (Ix, Iy) L (s = Nc/255) the first is L^T (w s^2 nabla I
+  /// terms (with a depth map, Gx, Gy are those of a fronto-parallel plane at the
+  /// pixel's depth: the surface slope's second-order terms are dropped). With J = -s (Ix, Iy) L (s = Nc/255) the first is L^T (w s^2 nabla I
   /// nabla I^T) L, so both quadratic forms share one L^T C L.
   void add_second_order(Eigen::Index k, Scalar w, const Scalar* /*Jbar*/, Scalar c,
                         Matrix6& h) const {
@@ -181,13 +186,14 @@ struct CameraSource {
     const Scalar cxx = ws * ix * ix + c * dd.uu * cam.px * cam.px;
     const Scalar cxy = ws * ix * iy + c * dd.uv * cam.px * cam.py;
     const Scalar cyy = ws * iy * iy + c * dd.vv * cam.py * cam.py;
-    const PointInteraction L = point_interaction(x, y, inv_z);
+    const Scalar iz = inv_z_of(k);
+    const PointInteraction L = point_interaction(x, y, iz);
     const RowVector6 ax = cxx * L.lx + cxy * L.ly;  // rows of C L
     const RowVector6 ay = cxy * L.lx + cyy * L.ly;
     for (int a = 0; a < 6; ++a) {
       for (int b = a; b < 6; ++b) h(a, b) += L.lx[a] * ax[b] + L.ly[a] * ay[b];
     }
-    add_warp_hessian(x, y, inv_z, c * ix, c * iy, h);
+    add_warp_hessian(x, y, iz, c * ix, c * iy, h);
   }
 };
 
@@ -221,7 +227,8 @@ MIDerivatives mi_derivatives(const Eigen::Ref<const Eigen::VectorXd>& image,
 }
 
 MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>& mask,
-                   const Intrinsics& camera, Scalar depth, int n_bins, int border)
+                   const Intrinsics& camera, Scalar depth, int n_bins, int border,
+                   const std::optional<RowMatrixXd>& depth_map)
     : reference_(reference),
       pixels_(reference.rows(), reference.cols(), mask ? &*mask : nullptr, border),
       camera_(camera),
@@ -236,6 +243,17 @@ MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>&
   const std::vector<Pixel>& px = pixels_.pixels();
   bins_ = ReferenceBins(pixels_.size(), [&](Eigen::Index k) { return reference_(px[k].r, px[k].c); },
                         n_bins);
+  if (depth_map) {
+    if (depth_map->rows() != reference.rows() || depth_map->cols() != reference.cols()) {
+      throw std::invalid_argument("depth: a depth map must have the reference's shape");
+    }
+    inv_depth_.reserve(px.size());
+    for (const Pixel& p : px) {
+      const Scalar z = (*depth_map)(p.r, p.c);
+      check_depth(z);
+      inv_depth_.push_back(1.0 / z);
+    }
+  }
 }
 
 void MIKernel::check_image(const ImageRef& image) const {
@@ -250,7 +268,7 @@ void MIKernel::check_image(const ImageRef& image) const {
 
 Scalar MIKernel::value(const ImageRef& image) const {
   check_image(image);
-  const CameraSource src(image, pixels_.pixels(), camera_, 1.0 / depth_, n_bins_);
+  const CameraSource src(image, pixels_.pixels(), camera_, 1.0 / depth_, inv_depth_, n_bins_);
   return mi_chain(src, bins_, n_bins_, HessianKind::kNone, false).value;
 }
 
@@ -260,7 +278,7 @@ MIDerivatives MIKernel::derivatives(const ImageRef& image, HessianKind kind) con
     throw std::invalid_argument("border: derivatives need a border of at least " +
                                 std::to_string(kBorder));
   }
-  const CameraSource src(image, pixels_.pixels(), camera_, 1.0 / depth_, n_bins_);
+  const CameraSource src(image, pixels_.pixels(), camera_, 1.0 / depth_, inv_depth_, n_bins_);
   return mi_chain(src, bins_, n_bins_, kind, true);
 }
 

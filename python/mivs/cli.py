@@ -59,7 +59,8 @@ def _add_task_arguments(p: argparse.ArgumentParser, *, demo: bool) -> None:
 
     if not demo:
         p.add_argument("--method", choices=METHODS, default="mi",
-                       help="mi (the paper's eq. 21), ssd, sift, hybrid, or mi-c2f (coarse-to-fine, ours)")
+                       help="mi (the paper's eq. 21), ssd, sift, hybrid, mi-c2f (coarse-to-fine, ours) "
+                            "or mi-depth (per-pixel depth at the desired pose, ours)")
         p.add_argument("--texture", default="coffee",
                        help="image file, or a shipped texture: camera, coffee, astronaut (default coffee)")
         p.add_argument("--start", default=None,
@@ -284,10 +285,10 @@ def _figures(args) -> int:
 
 def _compare(args, cfg) -> int:
     from .plots import plot_comparison
-    from .tasks import comparison_table, run_comparison, write_comparison
+    from .tasks import METHODS, comparison_table, run_comparison, write_comparison
 
     out_dir = _out_dir(args.out)
-    sys.stderr.write(f"mivs: comparing mi, ssd, sift, hybrid, mi-c2f ({cfg.renderer}, perturbation {cfg.perturb})\n")
+    sys.stderr.write(f"mivs: comparing {', '.join(METHODS)} ({cfg.renderer}, perturbation {cfg.perturb})\n")
     report, done = _progress()
     try:
         outcomes = run_comparison(cfg, progress=report)
@@ -307,7 +308,7 @@ def main(argv=None) -> int:
     _add_task_arguments(demo, demo=True)
     servo = sub.add_parser("servo", help="one positioning task")
     _add_task_arguments(servo, demo=False)
-    compare = sub.add_parser("compare", help="MI, SSD, SIFT, hybrid (and mi-c2f) from the same start (Fig. 11)")
+    compare = sub.add_parser("compare", help="every method from the same start (Fig. 11)")
     _add_compare_arguments(compare)
     sweep = sub.add_parser("sweep", help="the convergence study of Section VI-A (Table I, Fig. 9)")
     _add_sweep_arguments(sweep)

@@ -15,9 +15,9 @@ from ._validate import (
     as_bins,
     as_camera,
     as_choice,
+    as_depth,
     as_image,
     as_mask,
-    as_depth,
     as_positive,
     same_shape,
 )
@@ -106,6 +106,18 @@ def mutual_information_256(image, reference) -> float:
 _prefilter = prefilter  # the name `prefilter` is also a keyword argument above
 
 
+def _as_depth_map(depth, shape):
+    """None for a scalar depth, else a checked float64 (H, W) depth map."""
+    if np.ndim(depth) == 0:
+        return None
+    d = np.ascontiguousarray(depth, dtype=np.float64)
+    if d.shape != tuple(shape):
+        raise ValueError(f"depth: a depth map must have the reference's shape {tuple(shape)}, got {d.shape}")
+    if not np.isfinite(d).all() or d.min() <= 0:
+        raise ValueError("depth: a depth map must be finite and > 0 everywhere")
+    return d
+
+
 class MIServo:
     """MI-based visual servoing towards a reference image [DM11, Sec. IV].
 
@@ -115,8 +127,11 @@ class MIServo:
         The desired image I*, intensities in [0, 255].
     camera : CameraIntrinsics
         Intrinsics of the camera that took it.
-    depth : float
-        The constant scene depth Z used in every interaction matrix (m).
+    depth : float or array_like (H, W)
+        The constant scene depth Z used in every interaction matrix (m), as in the
+        paper; or a depth map of the scene seen at the desired pose (depth-aware MI,
+        an addition: per-pixel Z in L_x, the second-order motion of a
+        fronto-parallel plane at each pixel's depth).
     bins : int
         Histogram bins Nc (paper: 8).
     prefilter : bool
@@ -176,7 +191,8 @@ class MIServo:
         self.debias = bool(debias)
         self.prefilter_sigma = as_positive(prefilter_sigma, "prefilter_sigma")
         self.camera = as_camera(camera)
-        self.depth = as_depth(depth)
+        self.depth_map = _as_depth_map(depth, ref.shape)
+        self.depth = float(np.median(self.depth_map)) if self.depth_map is not None else as_depth(depth)
         self.bins = as_bins(bins)
         self.prefilter = bool(prefilter)
         self.hessian_law = as_choice(hessian, "hessian", self.HESSIANS)
@@ -192,7 +208,7 @@ class MIServo:
         c = self.camera
         self._kernel = _core.MIKernel(
             self.reference, mask_u8, px=c.px, py=c.py, u0=c.u0, v0=c.v0, depth=self.depth,
-            bins=self.bins, border=self.border,
+            bins=self.bins, border=self.border, depth_map=self.depth_map,
         )
         h_star = self._kernel.derivatives(self.reference, kind="full").hessian
         self._h_star = 0.5 * (h_star + h_star.T)

@@ -218,6 +218,10 @@ def _ok(rec, crit) -> bool:
         rec["final_error_t_m"] < crit[0] and rec["final_error_r_deg"] < crit[1]
 
 
+def _mean(records, key) -> float:
+    return float(np.mean([r[key] for r in records])) if records else float("nan")
+
+
 def table_i(results) -> list[dict]:
     """Per rz0: convergence ratios (strict, loose, 10 % of the initial error), mean path
     length and geodesic integral and mean final error over the (strictly) converged runs."""
@@ -227,15 +231,16 @@ def table_i(results) -> list[dict]:
         conv = [r for r in rs if _ok(r, STRICT)]
         tenth = [r for r in rs if r.get("iterations", 0) > 0 and "final_error_t_m" in r
                  and r["final_error_t_m"] < 0.1 * r["initial_error_t_m"]]
-        mean = (lambda key: float(np.mean([r[key] for r in conv])) if conv else float("nan"))
         paper = PAPER_TABLE_I.get(int(rz), (math.nan, math.nan, math.nan))
         rows.append({
             "rz0_deg": rz, "tasks": len(rs),
             "convergence_pct": 100.0 * len(conv) / len(rs),
             "convergence_loose_pct": 100.0 * sum(_ok(r, LOOSE) for r in rs) / len(rs),
             "convergence_tenth_pct": 100.0 * len(tenth) / len(rs),
-            "path_length_m": mean("path_length_m"), "geodesic_integral_m2": mean("geodesic_integral_m2"),
-            "final_error_t_mm": 1e3 * mean("final_error_t_m"), "final_error_r_deg": mean("final_error_r_deg"),
+            "path_length_m": _mean(conv, "path_length_m"),
+            "geodesic_integral_m2": _mean(conv, "geodesic_integral_m2"),
+            "final_error_t_mm": 1e3 * _mean(conv, "final_error_t_m"),
+            "final_error_r_deg": _mean(conv, "final_error_r_deg"),
             "paper_convergence_pct": paper[0], "paper_path_length_m": paper[1], "paper_geodesic_integral_m2": paper[2],
         })
     return rows

@@ -16,9 +16,9 @@ import cv2
 import numpy as np
 
 from ._validate import as_bins, as_choice, as_positive
+from .baselines import HybridServo, SiftServo
 from .camera import CameraIntrinsics
 from .geometry import expm_twist, pose_error, pose_from_offset
-from .baselines import HybridServo, SiftServo
 from .mi import CoarseToFineServo, MIServo
 from .photometric import PhotometricServo
 from .servo import Safety, ServoResult, StopRule, TaskStopped, servo_loop, trajectory_metrics
@@ -28,7 +28,7 @@ from .textures import MULTIMODAL, TEXTURES, load_image, load_texture
 
 __all__ = ["METHODS", "PAPER_TASKS", "RENDERERS", "TaskConfig", "TaskOutcome", "check_task", "parse_start", "run_task"]
 
-METHODS = ("mi", "ssd", "sift", "hybrid", "mi-c2f")
+METHODS = ("mi", "ssd", "sift", "hybrid", "mi-c2f", "mi-depth")
 #: Prefilter widths (px) of the coarse-to-fine MI law "mi-c2f" (ours, not the paper's).
 C2F_SIGMAS = (8.0, 4.0, 2.0, 1.0)
 RENDERERS = ("mujoco", "planar")
@@ -179,6 +179,9 @@ class _PlanarTask:
     def reference(self, w_T_cd):
         return self.scene.render(w_T_cd)
 
+    def depth(self, w_T_cd):
+        return self.scene.depth(w_T_cd)
+
     def start(self, w_T_c0):
         self.started = True
         if self.cfg.perturb == "split":
@@ -218,6 +221,10 @@ class _MujocoTask:
         except JointLimitError as exc:
             raise ValueError(f"distance: the desired pose is outside the gantry ({exc})") from None
 
+    def depth(self, w_T_cd):
+        d = self.scene.depth(w_T_cd)
+        return np.where(d < 0.99 * self.scene.model.vis.map.zfar * self.scene.model.stat.extent, d, np.inf)
+
     def start(self, w_T_c0):
         from .sim.mujoco_scene import JointLimitError
 
@@ -245,9 +252,10 @@ class _MujocoTask:
         self.scene.close()
 
 
-def _law(cfg: TaskConfig, reference, camera):
-    if cfg.method == "mi":
-        law = MIServo(reference, camera, depth=cfg.distance, bins=cfg.bins, gain=cfg.gain, debias=cfg.debias)
+def _law(cfg: TaskConfig, reference, camera, depth_map=None):
+    if cfg.method in ("mi", "mi-depth"):
+        depth = cfg.distance if cfg.method == "mi" else depth_map
+        law = MIServo(reference, camera, depth=depth, bins=cfg.bins, gain=cfg.gain, debias=cfg.debias)
         floor = MI_COLLAPSE * law.mutual_information(reference)
 
         def check(image, v, mi):
@@ -271,6 +279,14 @@ def _law(cfg: TaskConfig, reference, camera):
         return law, law.cost, None
     law = HybridServo(reference, camera, depth=cfg.distance, gain=cfg.gain, bins=cfg.bins, debias=cfg.debias)
     return law, law.cost, None
+
+
+def _filled(depth: np.ndarray) -> np.ndarray:
+    """A depth map with the pixels that see nothing set to the farthest finite depth."""
+    finite = np.isfinite(depth) & (depth > 0)
+    if not finite.any():
+        raise ValueError("depth: the desired view sees no surface")
+    return np.where(finite, depth, depth[finite].max())
 
 
 def _prepare(cfg: TaskConfig):
@@ -304,7 +320,8 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
     sim = (_MujocoTask if cfg.renderer == "mujoco" else _PlanarTask)(cfg, texture, camera)
     try:
         desired = sim.reference(w_T_cd)
-        law, cost, check = _law(cfg, desired, camera)
+        depth_map = _filled(sim.depth(w_T_cd)) if cfg.method == "mi-depth" else None
+        law, cost, check = _law(cfg, desired, camera, depth_map)
         pose0 = sim.start(w_T_c0)
         frames = {}
 

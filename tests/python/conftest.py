@@ -6,10 +6,9 @@ import os
 from pathlib import Path
 
 import cv2
+import mivs
 import numpy as np
 import pytest
-
-import mivs
 from mivs.sim import PlanarScene, fronto_parallel_pose
 
 SEED = 20111011

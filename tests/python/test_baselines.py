@@ -2,10 +2,9 @@
 
 import json
 
+import mivs
 import numpy as np
 import pytest
-
-import mivs
 from mivs.baselines import MIN_MATCHES, HybridServo, SiftServo
 from mivs.cli import main
 from mivs.servo import TaskStopped

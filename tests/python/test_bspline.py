@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from mivs import _core
 from reference_mi import bspline3
 

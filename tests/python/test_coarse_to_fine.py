@@ -2,7 +2,6 @@
 and from a start where eq. (21) does not."""
 
 import pytest
-
 from mivs.sweep import DESIRED_DISTANCE
 from mivs.tasks import PAPER_TASKS, TaskConfig, run_task
 

@@ -8,11 +8,10 @@
    bilinearly, so the agreement is limited to a few percent (tolerances below).
 """
 
+import mivs
 import numpy as np
 import pytest
-
-import mivs
-from conftest import FD_RTOL_GRADIENT, FD_RTOL_HESSIAN, planar_scene, shared_texture, smooth_random_image
+from conftest import FD_RTOL_GRADIENT, FD_RTOL_HESSIAN, planar_scene, shared_texture
 from mivs import _core
 
 #: Rendered images: relative error of the 6-vector and of the 6x6 matrix (Frobenius).

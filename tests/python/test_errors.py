@@ -1,9 +1,8 @@
 """Bad input: a ValueError (or TypeError) that names the argument, never a crash."""
 
+import mivs
 import numpy as np
 import pytest
-
-import mivs
 from conftest import smooth_random_image
 
 

@@ -1,7 +1,6 @@
 """The cost-function studies (Figs. 2, 4 and the Appendix)."""
 
 import numpy as np
-
 from mivs.cli import main
 from mivs.figures import CONDITIONS, cost_profiles, derivative_profiles
 

@@ -6,12 +6,11 @@ dedicated 10,000-case test. Out-of-range intensities are refused (ValueError),
 never clipped: see mivs/_validate.py.
 """
 
+import mivs
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-import mivs
 
 FUZZ_EXAMPLES = 300
 ARGUMENT_NAMES = ("image", "reference", "mask", "bins", "depth", "px", "py", "u0", "v0", "camera", "gain",

@@ -1,9 +1,8 @@
 """Properties of the Parzen histograms and of MI [DM11, eqs. (6)-(13)]."""
 
+import mivs
 import numpy as np
 import pytest
-
-import mivs
 from conftest import smooth_random_image
 from mivs import _core
 from reference_mi import joint_histogram

@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-
 from mivs.cli import main
 from mivs.navigation import NavigationConfig, path_positions, run_navigation
 

@@ -1,9 +1,8 @@
 """The C++ kernel against the NumPy oracle (tests/python/reference_mi.py)."""
 
+import mivs
 import numpy as np
 import pytest
-
-import mivs
 from conftest import ORACLE_RTOL, smooth_random_image
 from mivs import _core
 from reference_mi import camera_image_model, interaction, mi_derivatives, warp_hessian_fd

@@ -1,9 +1,8 @@
 """The servo loop's guards: saturation, workspace, non-finite values; and a soak test."""
 
+import mivs
 import numpy as np
 import pytest
-
-import mivs
 from mivs.servo import Safety, StopRule, servo_loop
 from mivs.sim import PlanarScene, fronto_parallel_pose
 from mivs.textures import load_texture

@@ -1,10 +1,9 @@
 """Closed loops on the planar renderer: eq. (21), its debiased form, SSD, eq. (22)."""
 
 import cv2
+import mivs
 import numpy as np
 import pytest
-
-import mivs
 from conftest import planar_scene, shared_texture
 from mivs.servo import StopRule, servo_loop, trajectory_metrics
 

@@ -4,10 +4,9 @@ import json
 import os
 import signal
 
+import mivs.sweep as sweep
 import numpy as np
 import pytest
-
-import mivs.sweep as sweep
 from mivs.cli import main
 from mivs.sweep import SweepConfig, grid_tasks, load_results, run_sweep, table_i
 
@@ -15,7 +14,7 @@ SMALL = SweepConfig(grid=2, rz=(0, 20), max_iter=15)
 
 
 def _strip(results):
-    return sorted((json.dumps(r, sort_keys=True) for r in results))
+    return sorted(json.dumps(r, sort_keys=True) for r in results)
 
 
 def test_grid_follows_the_paper_protocol():

@@ -86,9 +86,12 @@ MIDerivatives mi_derivatives(const Eigen::Ref<const Eigen::VectorXd>& image,
 class MIKernel {
  public:
   /// reference: (H, W) in [0, 255]; mask: optional (H, W), non-zero = use;
-  /// border: pixels left out at the edge (>= kBorder for derivatives).
+  /// border: pixels left out at the edge (>= kBorder for derivatives);
+  /// depth_map: optional (H, W) depth (m) of the scene seen at the desired pose,
+  /// used per pixel instead of the constant `depth` (depth-aware MI, not the paper's).
   MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>& mask,
-           const Intrinsics& camera, Scalar depth, int n_bins, int border);
+           const Intrinsics& camera, Scalar depth, int n_bins, int border,
+           const std::optional<RowMatrixXd>& depth_map = std::nullopt);
 
   /// MI(I, I*) over the kernel's pixels [eq. (10)].
   Scalar value(const ImageRef& image) const;
@@ -109,6 +112,7 @@ class MIKernel {
   RowMatrixXd reference_;
   PixelSet pixels_;
   ReferenceBins bins_;
+  std::vector<Scalar> inv_depth_;  ///< per-pixel 1/Z in pixel-set order, empty: constant depth
   Intrinsics camera_;
   Scalar depth_;
   int n_bins_;

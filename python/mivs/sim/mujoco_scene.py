@@ -20,12 +20,12 @@ import sys
 _MUJOCO_IMPORTED_FIRST = "mujoco" in sys.modules and "MUJOCO_GL" not in os.environ
 os.environ.setdefault("MUJOCO_GL", "egl")  # read once, when mujoco is imported
 
-import cv2
-import numpy as np
+import cv2  # noqa: E402 - after MUJOCO_GL is set
+import numpy as np  # noqa: E402
 
-from .._validate import as_choice, as_image, as_positive
-from ..camera import CameraIntrinsics
-from .common import DRAPE_RELIEF, NOISE_SIGMA, SPLIT_SHADOW
+from .._validate import as_choice, as_image, as_positive  # noqa: E402
+from ..camera import CameraIntrinsics  # noqa: E402
+from .common import DRAPE_RELIEF, NOISE_SIGMA, SPLIT_SHADOW  # noqa: E402
 
 try:
     import mujoco
