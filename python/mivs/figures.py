@@ -86,7 +86,7 @@ def derivative_profiles(texture=None, t=None) -> dict:
         full.append(servo.hessian(img, "full")[0, 0])
         approx.append(servo.hessian(img, "approx")[0, 0])
     mi, grad, full, approx = map(np.array, (mi, grad, full, approx))
-    # A step from t along +vx moves the camera by +t: ascent reaches 0 where -sign(g) = sign(t) ... i.e. g t < 0
+    # gradient ascent (v = +g) heads back to t = 0 where g and t have opposite signs
     return {"t": t, "MI": mi, "gradient": grad, "hessian": full, "hessian_eq22": approx,
             "concave": full < 0, "ascent": grad * t < 0}
 
@@ -145,5 +145,3 @@ def write_figures(out_dir, texture=None) -> dict:
     fig.savefig(out / "appendix_hessian.png", dpi=90)
     plt.close(fig)
     return {"concave_domain_m": concave, "gradient_ascent_domain_m": ascent}
-
-
