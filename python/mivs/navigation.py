@@ -18,12 +18,12 @@ import numpy as np
 
 from ._validate import as_choice, as_positive
 from .camera import CameraIntrinsics
-from .geometry import expm_twist, pose_error
+from .geometry import pose_error
 from .mi import MIServo
 from .photometric import PhotometricServo
-from .servo import StopRule, TaskStopped, servo_loop
-from .sim.planar import PlanarScene, fronto_parallel_pose
-from .textures import load_image, load_texture
+from .servo import StopRule, servo_loop
+from .sim.planar import fronto_parallel_pose
+from .tasks import TaskConfig, task_scene
 
 __all__ = ["NavigationConfig", "learn_path", "path_positions", "run_navigation"]
 
@@ -90,66 +90,18 @@ def _resample(pts: np.ndarray, spacing: float) -> np.ndarray:
     return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], 1)
 
 
-def _texture(value):
-    if isinstance(value, np.ndarray):
-        return value
-    p = Path(str(value))
-    if not p.exists():
-        try:
-            return load_texture(str(value))
-        except ValueError:
-            pass
-    return load_image(p)
-
-
-class _Scene:
-    """Planar or MuJoCo rendering of one texture, with the matching motion."""
-
-    def __init__(self, texture, cfg: NavigationConfig, camera: CameraIntrinsics):
-        self.mujoco = cfg.renderer == "mujoco"
-        if self.mujoco:
-            from .sim.mujoco_scene import GantryScene
-
-            self.scene = GantryScene(texture, cfg.width_m)
-        else:
-            self.scene = PlanarScene(texture, cfg.width_m, camera)
-
-    def place(self, pose):
-        if self.mujoco:
-            self.scene.set_pose(pose)
-        return self.pose(pose)
-
-    def pose(self, pose):
-        return self.scene.pose() if self.mujoco else pose
-
-    def render(self, pose):
-        return self.scene.render() if self.mujoco else self.scene.render(pose)
-
-    def render_at(self, pose):
-        return self.scene.render(pose)
-
-    def move(self, pose, v, dt):
-        if not self.mujoco:
-            return pose @ expm_twist(v * dt)
-        from .sim.mujoco_scene import JointLimitError
-
-        try:
-            self.scene.apply_twist(v, dt)
-        except JointLimitError as exc:
-            raise TaskStopped(str(exc), pose=self.scene.pose()) from None
-        return self.scene.pose()
-
-    def close(self):
-        if self.mujoco:
-            self.scene.close()
+def _scene(cfg: NavigationConfig, texture, camera: CameraIntrinsics):
+    """A task scene (planar or MuJoCo, no perturbation) over one of the two textures."""
+    task = TaskConfig(texture=texture, renderer=cfg.renderer, width_m=cfg.width_m)
+    return task_scene(task, task.texture_image(), camera)
 
 
 def learn_path(cfg: NavigationConfig, camera: CameraIntrinsics):
     """Reference images over the learning texture: (poses, images)."""
-    scene = _Scene(_texture(cfg.learn_texture), cfg, camera)
+    scene = _scene(cfg, cfg.learn_texture, camera)
     try:
         poses = [fronto_parallel_pose(cfg.height, x, y) for x, y in path_positions(cfg)]
-        images = [scene.render_at(p) for p in poses]
+        images = [scene.reference(p) for p in poses]
     finally:
         scene.close()
     return poses, images
@@ -162,10 +114,10 @@ def run_navigation(cfg: NavigationConfig, progress=None) -> dict:
     as_choice(cfg.renderer, "renderer", ("planar", "mujoco"))
     camera = CameraIntrinsics.from_fovy(60.0, 320, 240)
     poses, refs = learn_path(cfg, camera)
-    scene = _Scene(_texture(cfg.texture), cfg, camera)
+    scene = _scene(cfg, cfg.texture, camera)
     records, trajectory, overlays = [], [], []
     try:
-        pose = scene.place(poses[0])
+        pose = scene.start(poses[0])
         trajectory.append(pose[:3, 3].copy())
         for k, (goal, ref) in enumerate(zip(poses, refs)):
             last = k == len(poses) - 1

@@ -252,25 +252,30 @@ class _MujocoTask:
         self.scene.close()
 
 
+def task_scene(cfg: TaskConfig, texture, camera):
+    """The scene of a task for its renderer: reference(), depth(), start(), render(), move(), close()."""
+    return (_MujocoTask if cfg.renderer == "mujoco" else _PlanarTask)(cfg, texture, camera)
+
+
+def _mi_collapse(law, reference):
+    """The `check` of the MI laws: fail once MI drops below MI_COLLAPSE x MI(I*, I*)."""
+    floor = MI_COLLAPSE * law.mutual_information(reference)
+
+    def check(image, v, mi):
+        return f"MI collapse (MI = {mi:.4f} < {floor:.4f})" if mi < floor else None
+
+    return check
+
+
 def _law(cfg: TaskConfig, reference, camera, depth_map=None):
     if cfg.method in ("mi", "mi-depth"):
         depth = cfg.distance if cfg.method == "mi" else depth_map
         law = MIServo(reference, camera, depth=depth, bins=cfg.bins, gain=cfg.gain, debias=cfg.debias)
-        floor = MI_COLLAPSE * law.mutual_information(reference)
-
-        def check(image, v, mi):
-            return f"MI collapse (MI = {mi:.4f} < {floor:.4f})" if mi < floor else None
-
-        return law, law.mutual_information, check
+        return law, law.mutual_information, _mi_collapse(law, reference)
     if cfg.method == "mi-c2f":
         law = CoarseToFineServo(reference, camera, depth=cfg.distance, gain=cfg.gain, sigmas=C2F_SIGMAS, dt=cfg.dt,
                                 bins=cfg.bins, debias=cfg.debias)
-        floor = MI_COLLAPSE * law.mutual_information(reference)
-
-        def check_c2f(image, v, mi):
-            return f"MI collapse (MI = {mi:.4f} < {floor:.4f})" if mi < floor else None
-
-        return law, law.mutual_information, check_c2f
+        return law, law.mutual_information, _mi_collapse(law, reference)
     if cfg.method == "ssd":
         law = PhotometricServo(reference, camera, depth=cfg.distance, gain=cfg.gain, mu=cfg.mu)
         return law, law.cost, None
@@ -317,7 +322,7 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
         view is not visible at all, or a pose outside the gantry.
     """
     texture, camera, w_T_cd, w_T_c0, visible = _prepare(cfg)
-    sim = (_MujocoTask if cfg.renderer == "mujoco" else _PlanarTask)(cfg, texture, camera)
+    sim = task_scene(cfg, texture, camera)
     try:
         desired = sim.reference(w_T_cd)
         depth_map = _filled(sim.depth(w_T_cd)) if cfg.method == "mi-depth" else None
