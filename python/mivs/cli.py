@@ -160,15 +160,12 @@ def _sweep(args) -> int:
         return _fail(f"workers: expected >= 1, got {args.workers}")
     if args.max_iter < 1:
         return _fail(f"max_iter: expected a positive integer, got {args.max_iter}")
-    try:
-        out_dir = _out_dir(args.out)
-        cfg = SweepConfig(grid=args.grid, rz=rz, method=args.method, renderer=args.renderer,
-                          texture=args.texture, max_iter=args.max_iter)
-        from .tasks import TaskConfig, check_task
+    from .tasks import TaskConfig, check_task
 
-        check_task(TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, max_iter=cfg.max_iter))
-    except ValueError as exc:
-        return _fail(str(exc))
+    out_dir = _out_dir(args.out)
+    cfg = SweepConfig(grid=args.grid, rz=rz, method=args.method, renderer=args.renderer,
+                      texture=args.texture, max_iter=args.max_iter)
+    check_task(TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, max_iter=cfg.max_iter))
     total = len(grid_tasks(cfg))
     sys.stderr.write(f"mivs: sweep of {total} tasks ({args.method}, {args.renderer}, {args.workers} workers, "
                      f"{args.backend}) into {out_dir}/\n")
@@ -186,10 +183,9 @@ def _sweep(args) -> int:
     try:
         res = run_sweep(cfg, out_dir, workers=args.workers, backend=args.backend, address=args.address,
                         progress=progress)
-    except (ValueError, RuntimeError, ImportError) as exc:
-        return _fail(str(exc).splitlines()[0])
-    if tty:
-        sys.stderr.write("\n")
+    finally:
+        if tty:
+            sys.stderr.write("\n")
     for line in res["bad_lines"]:
         sys.stderr.write(f"mivs: warning: results.jsonl {line} was corrupt; its task was run again\n")
     plot_convergence_domain(res["results"], out_dir / "fig9.png")
@@ -204,20 +200,15 @@ def _navigate(args) -> int:
 
     cfg = NavigationConfig(learn_texture=args.learn_texture, texture=args.texture, path=args.path,
                            method=args.method, renderer=args.renderer)
-    try:
-        out_dir = _out_dir(args.out)
-        n = len(path_positions(cfg))
-        sys.stderr.write(f"mivs: learning {n} reference images over {args.learn_texture}, replaying over "
-                         f"{args.texture} with {args.method}\n")
+    out_dir = _out_dir(args.out)
+    n = len(path_positions(cfg))
+    sys.stderr.write(f"mivs: learning {n} reference images over {args.learn_texture}, replaying over "
+                     f"{args.texture} with {args.method}\n")
 
-        def progress(k, total, err):
-            sys.stderr.write(f"  reference {k}/{total}: error at switch {err * 1e3:.1f} mm\n")
+    def progress(k, total, err):
+        sys.stderr.write(f"  reference {k}/{total}: error at switch {err * 1e3:.1f} mm\n")
 
-        summary = run_navigation(cfg, progress=progress)
-    except ValueError as exc:
-        return _fail(str(exc))
-    except (RuntimeError, ImportError) as exc:
-        return _fail(str(exc).splitlines()[0])
+    summary = run_navigation(cfg, progress=progress)
     write_navigation(summary, out_dir)
     plot_navigation(summary, out_dir / "navigation.png")
     print(f"{'converged' if summary['converged'] else 'did not converge'}: {summary['completed_references']}/"
@@ -266,15 +257,9 @@ def _figures(args) -> int:
     from .figures import write_figures
     from .tasks import TaskConfig
 
-    try:
-        out_dir = _out_dir(args.out)
-        made = _figures_from(args.sources, out_dir)
-        texture = TaskConfig(texture=args.texture).texture_image()
-        domains = write_figures(out_dir, texture)
-    except ValueError as exc:
-        return _fail(str(exc))
-    except ImportError as exc:
-        return _fail(f"{exc}; install them with: pip install 'mivs[sim]'")
+    out_dir = _out_dir(args.out)
+    made = _figures_from(args.sources, out_dir)
+    domains = write_figures(out_dir, TaskConfig(texture=args.texture).texture_image())
     for p in made:
         print(f"summary figure: {p}")
     print(f"concave domain (Newton): t_x in [{domains['concave_domain_m'][0]:.3f}, "
@@ -283,10 +268,13 @@ def _figures(args) -> int:
     return 0
 
 
-def _compare(args, cfg) -> int:
+def _compare(args) -> int:
     from .plots import plot_comparison
-    from .tasks import METHODS, comparison_table, run_comparison, write_comparison
+    from .tasks import METHODS, PAPER_TASKS, TaskConfig, check_task, comparison_table, run_comparison, write_comparison
 
+    cfg = TaskConfig(texture=args.texture, perturb=args.perturb, renderer=args.renderer,
+                     start=args.start if args.start is not None else PAPER_TASKS["nominal"], max_iter=args.max_iter)
+    check_task(cfg)
     out_dir = _out_dir(args.out)
     sys.stderr.write(f"mivs: comparing {', '.join(METHODS)} ({cfg.renderer}, perturbation {cfg.perturb})\n")
     report, done = _progress()
@@ -325,43 +313,29 @@ def main(argv=None) -> int:
                          help="output folders of earlier servo, compare or sweep runs to summarise (Figs. 5, 6, 9, 11)")
     figures.add_argument("--out", default="mivs-figures")
     args = parser.parse_args(argv)
-    if args.command == "figures":
-        return _figures(args)
-    if args.command == "navigate":
-        return _navigate(args)
-    if args.command == "sweep":
-        return _sweep(args)
+    commands = {"demo": _task, "servo": _task, "compare": _compare, "sweep": _sweep, "navigate": _navigate,
+                "figures": _figures}
+    try:
+        return commands[args.command](args)
+    except ImportError as exc:  # MuJoCo, matplotlib or Ray missing
+        return _fail(f"{str(exc).splitlines()[0]}; install them with: pip install 'mivs[sim,cluster]'")
+    except (ValueError, RuntimeError) as exc:  # bad input; a GL context that cannot be made
+        return _fail(str(exc).splitlines()[0])
 
+
+def _task(args) -> int:
+    """``mivs demo`` and ``mivs servo``: one positioning task."""
     from .tasks import PAPER_TASKS, TaskConfig, check_task
 
-    if args.command == "compare":
-        try:
-            cfg = TaskConfig(texture=args.texture, perturb=args.perturb, renderer=args.renderer,
-                             start=args.start if args.start is not None else PAPER_TASKS["nominal"],
-                             max_iter=args.max_iter)
-            check_task(cfg)
-            return _compare(args, cfg)
-        except ValueError as exc:
-            return _fail(str(exc))
-        except (RuntimeError, ImportError) as exc:
-            return _fail(str(exc).splitlines()[0])
-
-    try:
-        if args.command == "demo":
-            cfg = TaskConfig(renderer=args.renderer, max_iter=args.max_iter)
-        else:
-            cfg = TaskConfig(method=args.method, texture=args.texture,
-                             start=args.start if args.start is not None else PAPER_TASKS["nominal"],
-                             scene=args.scene, perturb=args.perturb, renderer=args.renderer,
-                             max_iter=args.max_iter, gain=args.gain, debias=args.debias, seed=args.seed)
-        check_task(cfg)
-        return _run(args, cfg)
-    except ValueError as exc:
-        return _fail(str(exc))
-    except RuntimeError as exc:  # e.g. no OpenGL context
-        return _fail(str(exc).splitlines()[0])
-    except ImportError as exc:  # MuJoCo or matplotlib missing
-        return _fail(f"{exc}; install them with: pip install 'mivs[sim]'")
+    if args.command == "demo":
+        cfg = TaskConfig(renderer=args.renderer, max_iter=args.max_iter)
+    else:
+        cfg = TaskConfig(method=args.method, texture=args.texture,
+                         start=args.start if args.start is not None else PAPER_TASKS["nominal"],
+                         scene=args.scene, perturb=args.perturb, renderer=args.renderer,
+                         max_iter=args.max_iter, gain=args.gain, debias=args.debias, seed=args.seed)
+    check_task(cfg)
+    return _run(args, cfg)
 
 
 if __name__ == "__main__":
