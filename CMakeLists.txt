@@ -1,7 +1,9 @@
 cmake_minimum_required(VERSION 3.18...3.31)
 project(mivs LANGUAGES CXX)
 
-option(MIVS_NATIVE "Compile every target with -march=native (local benchmarks only)" OFF)
+# On by default: pip builds from source on the machine that runs the kernel. Turn it
+# off (-DMIVS_NATIVE=OFF, or CMAKE_ARGS) to build a wheel for other machines.
+option(MIVS_NATIVE "Compile for the build machine's instruction set (-march=native)" ON)
 option(MIVS_WERROR "Treat warnings as errors" OFF)
 option(MIVS_PYTHON "Build the Python extension _core" ON)
 option(MIVS_BUILD_TESTS "Build the C++ unit tests (GoogleTest)" OFF)
@@ -69,6 +71,10 @@ if(MIVS_BUILD_TESTS)
 endif()
 
 if(MIVS_NATIVE)
-  target_compile_options(mivs_core PUBLIC -march=native)
+  include(CheckCXXCompilerFlag)
+  check_cxx_compiler_flag(-march=native MIVS_HAS_MARCH_NATIVE)
+  if(MIVS_HAS_MARCH_NATIVE)
+    target_compile_options(mivs_core PUBLIC -march=native)
+  endif()
 endif()
 

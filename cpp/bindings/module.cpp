@@ -1,5 +1,10 @@
 // The _core extension: each bind_<topic>.cpp adds its part; no math here.
+#include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>
+
+#include <string>
+
+#include "mivs/validate.hpp"
 
 namespace py = pybind11;
 
@@ -14,4 +19,10 @@ PYBIND11_MODULE(_core, m) {
   bind_mi(m);
   bind_photometric(m);
   bind_interaction(m);
+  m.def(
+      "check_intensities",
+      [](const mivs::ImageRef& image, const std::string& name) { mivs::check_intensities(image, name.c_str()); },
+      py::arg("image"), py::arg("name"),
+      "Raises ValueError naming `name` unless every value is finite and in [0, 255] (one pass, no copy "
+      "for C-contiguous float64 input).");
 }

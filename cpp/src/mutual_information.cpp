@@ -1,6 +1,7 @@
 #include "mivs/mutual_information.hpp"
 
 #include <cmath>
+#include <optional>
 #include <stdexcept>
 
 #include "mivs/bspline.hpp"
@@ -32,12 +33,150 @@ inline void symmetrise_from_upper(Matrix6& h) {
   h.triangularView<Eigen::StrictlyLower>() = h.transpose();
 }
 
-/// The chain rule shared by every image model. `Source` provides, for the
-/// pixel k < size(): image(k) (raw intensity), the reference's precomputed
-/// bins `bins` (ReferenceBins), jacobian(k, out) (dI_k/dv, raw units, into a
-/// plain array: Eigen temporaries in this loop cost store-forwarding stalls) and
-/// add_second_order(k, w, J, c, h) (h += w J^T J + c d2I_k/dv2, upper triangle,
-/// J = dIbar_k/dv).
+using ConstArray4 = Eigen::Map<const Weights4, Eigen::Unaligned>;
+
+/// Histograms up to this many bins are built from per-pair moments (below);
+/// larger ones bin every pixel directly.
+constexpr int kMaxPairBins = 32;
+
+/// Pass 1, the joint histogram of eq. (13).
+///
+/// Pixel k touches the 4x4 bins from (fa, fb) = (first bin of Ibar_k, of
+/// Ibar*_k) with weights phi(Ibar_k) phi(Ibar*_k)^T = A u_k u*_k^T A^T
+/// (bspline.hpp: A = parzen_from_bernstein3(), u = bernstein3(t)). For up to
+/// kMaxPairBins bins the pass adds u_k u*_k^T to the 16 moments of the pair
+/// (fa, fb) — 16 contiguous, aligned values per pair, no partially overlapping
+/// stores from one pixel to the next — and forms A M A^T once per pair at the
+/// end. Every term is non-negative, so nothing cancels. Pixel c goes to partial
+/// sum c mod kCopies, which breaks the dependency between neighbouring pixels;
+/// the partial sums are added in a fixed order, so the result depends on the
+/// input only.
+class HistogramPass {
+ public:
+  static constexpr int kCopies = 2;
+
+  explicit HistogramPass(int n_bins)
+      : hist_(n_bins),
+        pairs_(n_bins <= kMaxPairBins),
+        size_(pairs_ ? static_cast<std::size_t>(16 * n_bins * n_bins) : hist_.joint.size()),
+        partial_(size_ * kCopies, 0.0),
+        scale_(n_bins / kMaxIntensity) {}
+
+  /// Adds the pixels values[0 .. count) against the reference bins from `k0` on.
+  void add(const Scalar* values, int count, const ReferenceBins& bins, Eigen::Index k0) {
+    const int* fb = &bins.first[k0];
+    const Weights4* w = pairs_ ? &bins.u[k0] : &bins.w[k0];
+    Scalar* base = partial_.data();
+    int c = 0;
+    for (; c + kCopies <= count; c += kCopies) {
+      for (int q = 0; q < kCopies; ++q) add_pixel(base + q * size_, values[c + q], fb[c + q], w[c + q]);
+    }
+    for (int q = 0; c < count; ++c, ++q) add_pixel(base + q * size_, values[c], fb[c], w[c]);
+  }
+
+  /// The normalised histogram of the `count` pixels added.
+  JointHistogram finish(Eigen::Index count) {
+    for (int q = 1; q < kCopies; ++q) {
+      for (std::size_t b = 0; b < size_; ++b) partial_[b] += partial_[q * size_ + b];
+    }
+    if (pairs_) {
+      const Eigen::Matrix<Scalar, 4, 4>& a = parzen_from_bernstein3();
+      const int nb = hist_.n_bins;
+      for (int fa = 0; fa < nb; ++fa) {
+        for (int fb = 0; fb < nb; ++fb) {
+          const Eigen::Map<const Eigen::Matrix<Scalar, 4, 4, Eigen::RowMajor>> m(&partial_[16 * (fa * nb + fb)]);
+          hist_.block(fa, fb) += a * m * a.transpose();
+        }
+      }
+    } else {
+      for (std::size_t b = 0; b < size_; ++b) hist_.joint[b] = partial_[b];
+    }
+    hist_.normalise(static_cast<Scalar>(count));
+    return std::move(hist_);
+  }
+
+ private:
+  /// w: the reference pixel's bernstein3 (pairs) or Parzen weights (direct).
+  void add_pixel(Scalar* sums, Scalar value, int fb, const Weights4& w) const {
+    const BinPosition a = bin_position(value * scale_, hist_.n_bins);
+    if (pairs_) {
+      const Weights4 u = bernstein3(a.t);
+      Scalar* m = sums + 16 * (a.first * hist_.n_bins + fb);
+      for (int i = 0; i < 4; ++i) Eigen::Map<Weights4>(m + 4 * i) += u[i] * w;
+      return;
+    }
+    const int stride = hist_.stride;  // a local: the stores below could alias the member
+    const Weights4 wa = parzen_weights(a.t);
+    Scalar* row = sums + a.first * stride + fb;
+    for (int m = 0; m < 4; ++m, row += stride) Eigen::Map<Weights4, Eigen::Unaligned>(row) += wa[m] * w;
+  }
+
+  JointHistogram hist_;
+  bool pairs_;
+  std::size_t size_;
+  std::vector<Scalar> partial_;
+  Scalar scale_;
+};
+
+/// The joint histogram of a source's pixels against the reference's bins.
+template <class Source>
+JointHistogram joint_histogram(const Source& src, const ReferenceBins& bins, int n_bins) {
+  HistogramPass pass(n_bins);
+  Eigen::Index k0 = 0;
+  for (const PixelRun& run : src.runs()) {
+    pass.add(src.values(run), run.count, bins, k0);
+    k0 += run.count;
+  }
+  return pass.finish(src.size());
+}
+
+/// s_k = dphi(Ibar_k)^T G_block phi(Ibar*_k) over the 4x4 bins the pixel touches:
+/// dMI/dIbar_k (times N), the weight of pixel k in eq. (16) with eqs. (18), (19).
+inline Scalar pixel_score(const Scalar* g, int stride, int index, const Weights4& dwa, const Weights4& wb) {
+  const Scalar* r = g + index;
+  const Weights4 u = dwa[0] * ConstArray4(r) + dwa[1] * ConstArray4(r + stride) +
+                     dwa[2] * ConstArray4(r + 2 * stride) + dwa[3] * ConstArray4(r + 3 * stride);
+  return (u * wb).sum();
+}
+
+/// The scores s_k of pass 2 in the Bernstein form of HistogramPass: with
+/// dphi = D bernstein2(t) and phi* = A u*, s_k = bernstein2(t_k)^T Q u*_k with
+/// Q = D^T G_block A, 3x4 per pair (fa, fb), formed once per call.
+class PairScores {
+ public:
+  PairScores(const std::vector<Scalar>& g, const JointHistogram& h) : n_bins_(h.n_bins), q_(16 * n_bins_ * n_bins_) {
+    const Eigen::Matrix<Scalar, 4, 4>& a = parzen_from_bernstein3();
+    const Eigen::Matrix<Scalar, 4, 3>& d = parzen_d1_from_bernstein2();
+    for (int fa = 0; fa < n_bins_; ++fa) {
+      for (int fb = 0; fb < n_bins_; ++fb) {
+        const JointHistogram::ConstBlock gb(&g[h.bin_index(fa, fb)], Eigen::OuterStride<>(h.stride));
+        Eigen::Map<Eigen::Matrix<Scalar, 4, 4, Eigen::RowMajor>> q(&q_[16 * (fa * n_bins_ + fb)]);
+        q.setZero();
+        q.topRows<3>() = d.transpose() * gb * a;
+      }
+    }
+  }
+
+  Scalar operator()(Scalar t, int fa, int fb, const Weights4& ub) const {
+    const Scalar* q = &q_[16 * (fa * n_bins_ + fb)];
+    const Scalar s = 1.0 - t;
+    const Weights4 r = (s * s) * ConstArray4(q) + (s * t) * ConstArray4(q + 4) + (t * t) * ConstArray4(q + 8);
+    return (r * ub).sum();
+  }
+
+ private:
+  int n_bins_;
+  std::vector<Scalar> q_;
+};
+
+/// The chain rule shared by every image model. `Source` provides size(),
+/// runs() (PixelRun, row-major pixel order), values(run) (the run's raw
+/// intensities, contiguous), jacobian(run, c, k, out) (dI_k/dv of pixel k,
+/// the c-th of its run, raw units, into a plain array: Eigen temporaries in
+/// this loop cost store-forwarding stalls), add_second_order(run, c, k, w, J, c2, h)
+/// (h += w J^T J + c2 d2I_k/dv2, upper triangle, J = dIbar_k/dv), and
+/// row_gradient(run, scores, out), the gradient sum of a run from its scores
+/// (or false when the source has no row-wise shortcut).
 template <class Source>
 MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins, HessianKind kind,
                        bool with_gradient) {
@@ -45,13 +184,7 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   const Eigen::Index n = src.size();
   MIDerivatives out;
 
-  // Joint histogram, eq. (13).
-  JointHistogram h(n_bins);
-  for (Eigen::Index k = 0; k < n; ++k) {
-    const BinPosition a = bin_position(src.image(k) * scale, n_bins);
-    h.accumulate(a.first, parzen_weights(a.t), bins.first[k], bins.w[k]);
-  }
-  h.normalise(static_cast<Scalar>(n));
+  const JointHistogram h = joint_histogram(src, bins, n_bins);
   out.value = mutual_information(h);
   if (!with_gradient) return out;
 
@@ -61,33 +194,52 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   std::vector<RowVector6> dp(with_hessian ? h.joint.size() : 0, RowVector6::Zero());
   Scalar grad[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
   Matrix6 second = Matrix6::Zero();  // sum_k (w_k J^T J + s_k K_k), upper triangle
+  std::vector<Scalar> scores;
+  // The gradient alone: scores in the Bernstein form, summed row by row.
+  std::optional<PairScores> pair_scores;
+  if (!with_hessian && src.has_row_gradient() && n_bins <= kMaxPairBins) pair_scores.emplace(g, h);
 
-  for (Eigen::Index k = 0; k < n; ++k) {
-    const BinPosition a = bin_position(src.image(k) * scale, n_bins);
-    const Weights4 dwa = parzen_weights_d1(a.t);
-    const Weights4& wb = bins.w[k];
-    const int fb = bins.first[k];
-    // s_k = dphi(Ibar_k)^T G_block phi(Ibar*_k) over the 4x4 bins the pixel touches.
-    const JointHistogram::ConstBlock gb(&g[h.bin_index(a.first, fb)], Eigen::OuterStride<>(h.stride));
-    const Eigen::Matrix<Scalar, 1, 4> dwa_g = dwa.matrix().transpose() * gb;
-    const Scalar s = dwa_g.dot(wb.matrix().transpose());
-    Scalar J[6];
-    src.jacobian(k, J);  // dI_k/dv; dIbar_k/dv = scale J
-    for (int d = 0; d < 6; ++d) grad[d] += s * J[d];  // eq. (16) with eqs. (18), (19)
-    if (!with_hessian) continue;
-    for (int d = 0; d < 6; ++d) J[d] *= scale;
-    for (int m = 0; m < 4; ++m) {
-      RowVector6* cell = &dp[h.bin_index(a.first + m, fb)];
-      for (int q = 0; q < 4; ++q) {
-        const Scalar c = dwa[m] * wb[q];
-        for (int d = 0; d < 6; ++d) cell[q][d] += c * J[d];
+  Eigen::Index k0 = 0;
+  for (const PixelRun& run : src.runs()) {
+    const Scalar* values = src.values(run);
+    if (pair_scores) {
+      scores.resize(static_cast<std::size_t>(run.count));
+      const int* fb = &bins.first[k0];
+      const Weights4* ub = &bins.u[k0];
+      for (int c = 0; c < run.count; ++c) {
+        const BinPosition a = bin_position(values[c] * scale, n_bins);
+        scores[c] = (*pair_scores)(a.t, a.first, fb[c], ub[c]);
+      }
+      src.row_gradient(run, k0, scores.data(), grad);
+      k0 += run.count;
+      continue;
+    }
+    for (int c = 0; c < run.count; ++c) {
+      const Eigen::Index k = k0 + c;
+      const BinPosition a = bin_position(values[c] * scale, n_bins);
+      const Weights4 dwa = parzen_weights_d1(a.t);
+      const Weights4& wb = bins.w[k];
+      const int fb = bins.first[k];
+      const Scalar s = pixel_score(g.data(), h.stride, h.bin_index(a.first, fb), dwa, wb);
+      Scalar J[6];
+      src.jacobian(run, c, k, J);  // dI_k/dv; dIbar_k/dv = scale J
+      for (int d = 0; d < 6; ++d) grad[d] += s * J[d];  // eq. (16) with eqs. (18), (19)
+      if (!with_hessian) continue;
+      for (int d = 0; d < 6; ++d) J[d] *= scale;
+      for (int m = 0; m < 4; ++m) {
+        RowVector6* cell = &dp[h.bin_index(a.first + m, fb)];
+        for (int q = 0; q < 4; ++q) {
+          const Scalar cw = dwa[m] * wb[q];
+          for (int d = 0; d < 6; ++d) cell[q][d] += cw * J[d];
+        }
+      }
+      if (full) {
+        const Weights4 d2wa = parzen_weights_d2(a.t);
+        const Scalar w = pixel_score(g.data(), h.stride, h.bin_index(a.first, fb), d2wa, wb);
+        src.add_second_order(run, c, k, w, J, s * scale, second);
       }
     }
-    if (full) {
-      const Weights4 d2wa = parzen_weights_d2(a.t);
-      const Scalar w = d2wa.matrix().dot(gb * wb.matrix());
-      src.add_second_order(k, w, J, s * scale, second);
-    }
+    k0 += run.count;
   }
 
   const Scalar inv_n = 1.0 / static_cast<Scalar>(n);
@@ -115,30 +267,39 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   return out;
 }
 
-/// Per-pixel derivatives given as arrays.
+/// Per-pixel derivatives given as arrays (one run of all N values).
 struct ArraySource {
+  ArraySource(const Eigen::Ref<const Eigen::VectorXd>& a, const Eigen::Ref<const RowMatrixX6d>& J,
+              const RowMatrixXd* K)
+      : a(a), J(J), K(K), all{{0, 0, static_cast<int>(a.size())}} {}
+
   const Eigen::Ref<const Eigen::VectorXd>& a;
   const Eigen::Ref<const RowMatrixX6d>& J;
   const RowMatrixXd* K;
+  std::vector<PixelRun> all;
 
   Eigen::Index size() const { return a.size(); }
-  Scalar image(Eigen::Index k) const { return a[k]; }
-  void jacobian(Eigen::Index k, Scalar* out) const {
+  const std::vector<PixelRun>& runs() const { return all; }
+  const Scalar* values(const PixelRun& /*run*/) const { return a.data(); }
+  bool has_row_gradient() const { return false; }
+  void row_gradient(const PixelRun&, Eigen::Index, const Scalar*, Scalar*) const {}
+  void jacobian(const PixelRun& /*run*/, int /*c*/, Eigen::Index k, Scalar* out) const {
     for (int d = 0; d < 6; ++d) out[d] = J(k, d);
   }
-  void add_second_order(Eigen::Index k, Scalar w, const Scalar* Jbar, Scalar c, Matrix6& h) const {
+  void add_second_order(const PixelRun& /*run*/, int /*c*/, Eigen::Index k, Scalar w, const Scalar* Jbar,
+                        Scalar c2, Matrix6& h) const {
     add_outer_upper(h, w, Jbar);
     if (K == nullptr) return;
     const Eigen::Map<const Matrix6> Kk(K->row(k).data());  // symmetric: order irrelevant
-    h.triangularView<Eigen::Upper>() += c * Kk;
+    h.triangularView<Eigen::Upper>() += c2 * Kk;
   }
 };
 
 /// A camera over a fronto-parallel scene at constant depth: derivatives of
 /// the intensity at a fixed pixel from the image's own gradients.
 struct CameraSource {
-  CameraSource(const ImageRef& image, const std::vector<Pixel>& pixels, const Intrinsics& cam,
-               Scalar inv_z, const std::vector<Scalar>& inv_depth, int n_bins)
+  CameraSource(const ImageRef& image, const PixelSet& pixels, const Intrinsics& cam, Scalar inv_z,
+               const std::vector<Scalar>& inv_depth, int n_bins)
       : img(image.data()),
         stride(image.outerStride()),
         pixels(pixels),
@@ -151,7 +312,7 @@ struct CameraSource {
 
   const Scalar* img;
   Eigen::Index stride;
-  const std::vector<Pixel>& pixels;
+  const PixelSet& pixels;
   const Intrinsics& cam;
   Scalar inv_px, inv_py, inv_z;
   const Scalar* inv_depth;  // per-pixel 1/Z, or nullptr for the constant inv_z
@@ -159,27 +320,35 @@ struct CameraSource {
 
   Scalar inv_z_of(Eigen::Index k) const { return inv_depth != nullptr ? inv_depth[k] : inv_z; }
 
-  Eigen::Index size() const { return static_cast<Eigen::Index>(pixels.size()); }
-  Scalar image(Eigen::Index k) const { return img[pixels[k].r * stride + pixels[k].c]; }
-  Scalar x_of(const Pixel& p) const { return (p.c - cam.u0) * inv_px; }
-  Scalar y_of(const Pixel& p) const { return (p.r - cam.v0) * inv_py; }
+  Eigen::Index size() const { return pixels.size(); }
+  const std::vector<PixelRun>& runs() const { return pixels.runs(); }
+  const Scalar* values(const PixelRun& run) const { return img + run.row * stride + run.col; }
+  Scalar x_of(Scalar col) const { return (col - cam.u0) * inv_px; }
+  Scalar y_of(Scalar row) const { return (row - cam.v0) * inv_py; }
 
-  void jacobian(Eigen::Index k, Scalar* out) const {
-    const Pixel p = pixels[k];
-    const PixelGradient d = gradient_at(img, stride, p.r, p.c);
-    image_jacobian(d.du * cam.px, d.dv * cam.py, x_of(p), y_of(p), inv_z_of(k), out);
+  bool has_row_gradient() const { return true; }
+
+  /// g += sum over the run of scores[c] dI/dv, in raw units.
+  void row_gradient(const PixelRun& run, Eigen::Index k0, const Scalar* scores, Scalar* g) const {
+    add_row_jacobian_sum(img, stride, run.row, run.col, run.count, scores, cam, inv_z,
+                         inv_depth != nullptr ? inv_depth + k0 : nullptr, g);
+  }
+
+  void jacobian(const PixelRun& run, int c, Eigen::Index k, Scalar* out) const {
+    const PixelGradient d = gradient_at(img, stride, run.row, run.col + c);
+    image_jacobian(d.du * cam.px, d.dv * cam.py, x_of(run.col + c), y_of(run.row), inv_z_of(k), out);
   }
 
   /// h += w J^T J + c (Ix Gx + Iy Gy + L^T nabla^2 I L), the exact eq. (20)
   /// terms (with a depth map, Gx, Gy are those of a fronto-parallel plane at the
   /// pixel's depth: the surface slope's second-order terms are dropped). With J = -s (Ix, Iy) L (s = Nc/255) the first is L^T (w s^2 nabla I
   /// nabla I^T) L, so both quadratic forms share one L^T C L.
-  void add_second_order(Eigen::Index k, Scalar w, const Scalar* /*Jbar*/, Scalar c,
-                        Matrix6& h) const {
-    const Pixel p = pixels[k];
-    const PixelGradient d = gradient_at(img, stride, p.r, p.c);
-    const PixelHessian dd = hessian_at(img, stride, p.r, p.c);
-    const Scalar x = x_of(p), y = y_of(p);
+  void add_second_order(const PixelRun& run, int col, Eigen::Index k, Scalar w, const Scalar* /*Jbar*/,
+                        Scalar c, Matrix6& h) const {
+    const Eigen::Index r = run.row, cc = run.col + col;
+    const PixelGradient d = gradient_at(img, stride, r, cc);
+    const PixelHessian dd = hessian_at(img, stride, r, cc);
+    const Scalar x = x_of(cc), y = y_of(r);
     const Scalar ix = d.du * cam.px, iy = d.dv * cam.py;
     const Scalar ws = w * scale * scale;
     // C = w s^2 nabla I nabla I^T + c nabla^2 I, in metric units
@@ -223,7 +392,7 @@ MIDerivatives mi_derivatives(const Eigen::Ref<const Eigen::VectorXd>& image,
   if (!J_I_v.allFinite()) throw std::invalid_argument("J_I_v: contains NaN or inf");
   if (d2I_dv2 != nullptr && !d2I_dv2->allFinite()) throw std::invalid_argument("d2I_dv2: contains NaN or inf");
   const ReferenceBins bins(n, [&](Eigen::Index k) { return reference[k]; }, n_bins);
-  return mi_chain(ArraySource{image, J_I_v, d2I_dv2}, bins, n_bins, kind, true);
+  return mi_chain(ArraySource(image, J_I_v, d2I_dv2), bins, n_bins, kind, true);
 }
 
 MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>& mask,
@@ -240,19 +409,20 @@ MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>&
   check_intrinsics(camera);
   check_intensities(reference, "reference");
   if (border < 0) throw std::invalid_argument("border: must be >= 0");
-  const std::vector<Pixel>& px = pixels_.pixels();
-  bins_ = ReferenceBins(pixels_.size(), [&](Eigen::Index k) { return reference_(px[k].r, px[k].c); },
-                        n_bins);
+  std::vector<Scalar> ref_values;
+  ref_values.reserve(static_cast<std::size_t>(pixels_.size()));
+  for_each_pixel(pixels_, [&](int r, int c) { ref_values.push_back(reference_(r, c)); });
+  bins_ = ReferenceBins(pixels_.size(), [&](Eigen::Index k) { return ref_values[k]; }, n_bins);
   if (depth_map) {
     if (depth_map->rows() != reference.rows() || depth_map->cols() != reference.cols()) {
       throw std::invalid_argument("depth: a depth map must have the reference's shape");
     }
-    inv_depth_.reserve(px.size());
-    for (const Pixel& p : px) {
-      const Scalar z = (*depth_map)(p.r, p.c);
+    inv_depth_.reserve(static_cast<std::size_t>(pixels_.size()));
+    for_each_pixel(pixels_, [&](int r, int c) {
+      const Scalar z = (*depth_map)(r, c);
       check_depth(z);
       inv_depth_.push_back(1.0 / z);
-    }
+    });
   }
 }
 
@@ -268,7 +438,7 @@ void MIKernel::check_image(const ImageRef& image) const {
 
 Scalar MIKernel::value(const ImageRef& image) const {
   check_image(image);
-  const CameraSource src(image, pixels_.pixels(), camera_, 1.0 / depth_, inv_depth_, n_bins_);
+  const CameraSource src(image, pixels_, camera_, 1.0 / depth_, inv_depth_, n_bins_);
   return mi_chain(src, bins_, n_bins_, HessianKind::kNone, false).value;
 }
 
@@ -278,21 +448,14 @@ MIDerivatives MIKernel::derivatives(const ImageRef& image, HessianKind kind) con
     throw std::invalid_argument("border: derivatives need a border of at least " +
                                 std::to_string(kBorder));
   }
-  const CameraSource src(image, pixels_.pixels(), camera_, 1.0 / depth_, inv_depth_, n_bins_);
+  const CameraSource src(image, pixels_, camera_, 1.0 / depth_, inv_depth_, n_bins_);
   return mi_chain(src, bins_, n_bins_, kind, true);
 }
 
 JointHistogram MIKernel::histogram(const ImageRef& image) const {
   check_image(image);
-  const Scalar scale = n_bins_ / kMaxIntensity;
-  JointHistogram h(n_bins_);
-  const std::vector<Pixel>& px = pixels_.pixels();
-  for (std::size_t k = 0; k < px.size(); ++k) {
-    const BinPosition a = bin_position(image(px[k].r, px[k].c) * scale, n_bins_);
-    h.accumulate(a.first, parzen_weights(a.t), bins_.first[k], bins_.w[k]);
-  }
-  h.normalise(static_cast<Scalar>(pixels_.size()));
-  return h;
+  const CameraSource src(image, pixels_, camera_, 1.0 / depth_, inv_depth_, n_bins_);
+  return joint_histogram(src, bins_, n_bins_);
 }
 
 Scalar mutual_information_256(const ImageRef& image, const ImageRef& reference) {

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "mivs/image_gradient.hpp"
 #include "mivs/interaction.hpp"
@@ -32,10 +33,10 @@ void PhotometricKernel::check_image(const ImageRef& image, const char* name) con
 Scalar PhotometricKernel::cost(const ImageRef& image) const {
   check_image(image, "image");
   Scalar c = 0.0;
-  for (const Pixel& p : pixels_.pixels()) {
-    const Scalar e = image(p.r, p.c) - reference_(p.r, p.c);
+  for_each_pixel(pixels_, [&](int r, int col) {
+    const Scalar e = image(r, col) - reference_(r, col);
     c += e * e;
-  }
+  });
   return c;
 }
 
@@ -50,20 +51,29 @@ PhotometricTerms PhotometricKernel::terms(const ImageRef& image, const ImageRef&
   const Eigen::Index stride = interaction_image.outerStride();
   // Plain scalar accumulators: Eigen temporaries here cost store-forwarding stalls.
   Scalar rhs[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-  for (const Pixel& p : pixels_.pixels()) {
-    const Scalar e = image(p.r, p.c) - reference_(p.r, p.c);
-    const PixelGradient d = gradient_at(g, stride, p.r, p.c);
-    Scalar L[6];  // L_I = -nabla I L_x
-    image_jacobian(d.du * camera_.px, d.dv * camera_.py, (p.c - camera_.u0) * inv_px,
-                   (p.r - camera_.v0) * inv_py, inv_z, L);
-    t.cost += e * e;
-    for (int a = 0; a < 6; ++a) rhs[a] += e * L[a];
-    if (with_normal) {
+  std::vector<Scalar> e;
+  Scalar cost = 0.0;  // a local: the stores to e could alias t.cost
+  for (const PixelRun& run : pixels_.runs()) {
+    e.resize(static_cast<std::size_t>(run.count));
+    const Scalar* cur = image.data() + run.row * image.outerStride() + run.col;
+    const Scalar* ref = reference_.data() + run.row * reference_.outerStride() + run.col;
+    for (int c = 0; c < run.count; ++c) {
+      e[c] = cur[c] - ref[c];
+      cost += e[c] * e[c];
+    }
+    add_row_jacobian_sum(g, stride, run.row, run.col, run.count, e.data(), camera_, inv_z, nullptr, rhs);
+    if (!with_normal) continue;
+    for (int c = 0; c < run.count; ++c) {
+      const PixelGradient d = gradient_at(g, stride, run.row, run.col + c);
+      Scalar L[6];  // L_I = -nabla I L_x
+      image_jacobian(d.du * camera_.px, d.dv * camera_.py, (run.col + c - camera_.u0) * inv_px,
+                     (run.row - camera_.v0) * inv_py, inv_z, L);
       for (int a = 0; a < 6; ++a) {
         for (int b = a; b < 6; ++b) t.normal(a, b) += L[a] * L[b];
       }
     }
   }
+  t.cost = cost;
   for (int a = 0; a < 6; ++a) t.rhs[a] = rhs[a];
   if (with_normal) t.normal.triangularView<Eigen::StrictlyLower>() = t.normal.transpose();
   return t;

@@ -6,6 +6,7 @@ import numbers
 
 import numpy as np
 
+from . import _core
 from .camera import CameraIntrinsics
 
 MAX_INTENSITY = 255.0
@@ -27,11 +28,7 @@ def as_image(array, name: str) -> np.ndarray:
     if arr.size == 0:
         raise ValueError(f"{name}: must not be empty, got shape {arr.shape}")
     out = np.ascontiguousarray(arr, dtype=np.float64)
-    if not np.isfinite(out).all():
-        raise ValueError(f"{name}: contains NaN or inf")
-    lo, hi = float(out.min()), float(out.max())
-    if lo < 0.0 or hi > MAX_INTENSITY:
-        raise ValueError(f"{name}: intensities must lie in [0, 255], got [{lo:g}, {hi:g}]")
+    _core.check_intensities(out, name)  # one pass: NaN, inf and the range [0, 255]
     return out
 
 

@@ -54,6 +54,19 @@ TEST(Bspline, BinWeightsAreTheKernelAtTheTouchedBins) {
   }
 }
 
+TEST(Bspline, BernsteinFormsGiveTheSameWeights) {
+  for (double t = 0.0; t <= 1.0; t += 0.0173) {
+    const Eigen::Matrix<double, 4, 1> w = mivs::parzen_from_bernstein3() * mivs::bernstein3(t).matrix();
+    const Eigen::Matrix<double, 4, 1> dw = mivs::parzen_d1_from_bernstein2() * mivs::bernstein2(t).matrix();
+    for (int m = 0; m < 4; ++m) {
+      EXPECT_NEAR(w[m], mivs::parzen_weights(t)[m], 1e-15) << "t = " << t;
+      EXPECT_NEAR(dw[m], mivs::parzen_weights_d1(t)[m], 1e-15) << "t = " << t;
+    }
+    EXPECT_TRUE((mivs::bernstein3(t) >= 0.0).all());
+  }
+  EXPECT_TRUE((mivs::parzen_from_bernstein3().array() >= 0.0).all());  // no cancellation in the histogram
+}
+
 TEST(Bspline, TopIntensityStaysInsideTheBins) {
   const mivs::BinPosition p = mivs::bin_position(8.0, 8);
   EXPECT_EQ(p.first, 7);

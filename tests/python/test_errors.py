@@ -77,11 +77,17 @@ def test_the_kernel_checks_its_own_inputs():
     """The C++ boundary validates too, for callers of mivs._core."""
     ref = np.full((8, 8), 100.0)
     ref[::2] = 50.0
-    with pytest.raises(ValueError, match="reference: intensities"):
+    with pytest.raises(ValueError, match=r"reference: contains NaN or inf \(nan at \(0, 0\)\)"):
         mivs._core.MIKernel(np.full((8, 8), np.nan), px=1.0, py=1.0, u0=0.0, v0=0.0, depth=1.0)
     kernel = mivs._core.MIKernel(ref, px=1.0, py=1.0, u0=0.0, v0=0.0, depth=1.0)
-    with pytest.raises(ValueError, match="image: intensities"):
+    with pytest.raises(ValueError, match=r"image: intensities must lie in \[0, 255\], got 256 at \(0, 0\)"):
         kernel.value(np.full((8, 8), 256.0))
+    bad = ref.copy()
+    bad[5, 3] = -0.5  # the culprit is found wherever it is; -0.0 is a valid zero
+    bad[2, 2] = -0.0
+    with pytest.raises(ValueError, match=r"got -0.5 at \(5, 3\)"):
+        mivs._core.check_intensities(bad, "image")
+    mivs._core.check_intensities(np.where(bad < 0, 0.0, bad), "image")
     with pytest.raises(ValueError, match="camera: px"):
         mivs._core.MIKernel(ref, px=1e-300, py=1.0, u0=0.0, v0=0.0, depth=1.0)
     with pytest.raises(ValueError, match="depth"):

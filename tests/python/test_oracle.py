@@ -58,7 +58,8 @@ def _exact_warp_hessian(x, y, z):
 
 
 @pytest.mark.parametrize("kind", ["none", "full", "approx"])
-def test_camera_kernel_matches_the_oracle(rng, kind):
+@pytest.mark.parametrize("bins", [8, 48])  # the per-pair (<= 32 bins) and the direct histogram
+def test_camera_kernel_matches_the_oracle(rng, kind, bins):
     """MIKernel's own image model (gradients, L_x, second-order motion) equals the
     oracle's transcription of it, to the oracle tolerance."""
     camera = mivs.CameraIntrinsics(40.0, 42.0, 9.3, 7.8)
@@ -66,12 +67,32 @@ def test_camera_kernel_matches_the_oracle(rng, kind):
     img = np.clip(ref + rng.normal(0, 15, ref.shape), 0, 255)
     mask = rng.random(ref.shape) > 0.2
     kernel = _core.MIKernel(ref, mask.astype(np.uint8), px=camera.px, py=camera.py, u0=camera.u0,
-                            v0=camera.v0, depth=0.8, bins=8)
+                            v0=camera.v0, depth=0.8, bins=bins)
     d = kernel.derivatives(img, kind=kind)
     a, J, K, (r, c) = camera_image_model(img, camera, 0.8, mask=mask, warp_hessian=_exact_warp_hessian)
-    value, grad, hess = mi_derivatives(a, ref[r, c], J, K, bins=8, kind=kind)
+    value, grad, hess = mi_derivatives(a, ref[r, c], J, K, bins=bins, kind=kind)
     assert kernel.pixel_count == a.size
     assert d.value == pytest.approx(value, rel=ORACLE_RTOL)
     assert _rel(d.gradient, grad) < ORACLE_RTOL
     if kind != "none":
         assert _rel(d.hessian, hess) < ORACLE_RTOL
+
+
+@pytest.mark.parametrize("bins", [8, 48])
+def test_depth_map_gradient_matches_the_oracle(rng, bins):
+    """With a per-pixel depth map, the row-wise gradient sums (kind "none") and the
+    per-pixel path (the gradient of kind "approx") both equal the oracle."""
+    camera = mivs.CameraIntrinsics(40.0, 42.0, 9.3, 7.8)
+    ref = smooth_random_image(rng, (16, 20))
+    img = np.clip(ref + rng.normal(0, 15, ref.shape), 0, 255)
+    mask = rng.random(ref.shape) > 0.2
+    depth = rng.uniform(0.5, 2.0, ref.shape)
+    kernel = _core.MIKernel(ref, mask.astype(np.uint8), px=camera.px, py=camera.py, u0=camera.u0,
+                            v0=camera.v0, depth=1.0, bins=bins, depth_map=depth)
+    _, _, _, (r, c) = camera_image_model(img, camera, 1.0, mask=mask, second_order=False)
+    a, J, _, _ = camera_image_model(img, camera, depth[r, c], mask=mask, second_order=False)
+    value, grad, _ = mi_derivatives(a, ref[r, c], J, None, bins=bins, kind="none")
+    for kind in ("none", "approx"):
+        d = kernel.derivatives(img, kind=kind)
+        assert d.value == pytest.approx(value, rel=ORACLE_RTOL)
+        assert _rel(d.gradient, grad) < ORACLE_RTOL, kind

@@ -50,7 +50,7 @@ struct BinPosition {
 };
 
 inline BinPosition bin_position(Scalar ibar, int n_bins) {
-  ibar = std::clamp(ibar, Scalar{0}, static_cast<Scalar>(n_bins));
+  ibar = std::min(std::max(ibar, Scalar{0}), static_cast<Scalar>(n_bins));  // branch-free, unlike std::clamp
   const int b = std::min(static_cast<int>(ibar), n_bins - 1);
   return {b, ibar - b};
 }
@@ -59,16 +59,55 @@ inline BinPosition bin_position(Scalar ibar, int n_bins) {
 using Weights4 = Eigen::Array<Scalar, 4, 1>;
 
 /// phi(i - ibar) for the four touched bins: B3(1 + t), B3(t), B3(1 - t), B3(2 - t).
+/// (Products with 1/6 rather than divisions: this runs twice per pixel and call.)
 inline Weights4 parzen_weights(Scalar t) {
-  const Scalar s = 1.0 - t;
-  return Weights4(s * s * s / 6.0, 2.0 / 3.0 - t * t + 0.5 * t * t * t,
-                  2.0 / 3.0 - s * s + 0.5 * s * s * s, t * t * t / 6.0);
+  constexpr Scalar kSixth = 1.0 / 6.0, kTwoThirds = 2.0 / 3.0;
+  const Scalar s = 1.0 - t, t2 = t * t, s2 = s * s;
+  return Weights4(kSixth * s2 * s, kTwoThirds + t2 * (0.5 * t - 1.0), kTwoThirds + s2 * (0.5 * s - 1.0),
+                  kSixth * t2 * t);
 }
 
 /// d phi(i - ibar) / d ibar = -phi'(i - ibar) for the four touched bins.
 inline Weights4 parzen_weights_d1(Scalar t) {
   const Scalar s = 1.0 - t;
-  return Weights4(-0.5 * s * s, -2.0 * t + 1.5 * t * t, 2.0 * s - 1.5 * s * s, 0.5 * t * t);
+  return Weights4(-0.5 * s * s, t * (1.5 * t - 2.0), s * (2.0 - 1.5 * s), 0.5 * t * t);
+}
+
+/// Bernstein form of the same weights, for the kernels' per-pair moments.
+///
+/// On one bin interval each weight is a cubic in t with non-negative Bernstein
+/// coefficients: parzen_weights(t) = kParzenFromBernstein3 * bernstein3(t),
+/// with bernstein3(t) = (s^3, s^2 t, s t^2, t^3), s = 1 - t (the binomial
+/// factors are folded into the matrix). Sums of bernstein3 products are sums of
+/// non-negative terms, so histograms formed from them lose no precision.
+inline Weights4 bernstein3(Scalar t) {
+  const Scalar s = 1.0 - t, s2 = s * s, t2 = t * t;
+  return Weights4(s2 * s, s2 * t, s * t2, t2 * t);
+}
+
+/// The B-spline-to-Bernstein matrix of bernstein3 (row m: bin first + m).
+inline const Eigen::Matrix<Scalar, 4, 4>& parzen_from_bernstein3() {
+  static const Eigen::Matrix<Scalar, 4, 4> a = (Eigen::Matrix<Scalar, 4, 4>() <<
+      1.0 / 6.0, 0.0, 0.0, 0.0,
+      2.0 / 3.0, 2.0, 1.0, 1.0 / 6.0,
+      1.0 / 6.0, 1.0, 2.0, 2.0 / 3.0,
+      0.0, 0.0, 0.0, 1.0 / 6.0).finished();
+  return a;
+}
+
+/// (s^2, s t, t^2): parzen_weights_d1(t) = parzen_d1_from_bernstein2() * bernstein2(t).
+inline Eigen::Array<Scalar, 3, 1> bernstein2(Scalar t) {
+  const Scalar s = 1.0 - t;
+  return Eigen::Array<Scalar, 3, 1>(s * s, s * t, t * t);
+}
+
+inline const Eigen::Matrix<Scalar, 4, 3>& parzen_d1_from_bernstein2() {
+  static const Eigen::Matrix<Scalar, 4, 3> d = (Eigen::Matrix<Scalar, 4, 3>() <<
+      -0.5, 0.0, 0.0,
+      0.0, -2.0, -0.5,
+      0.5, 2.0, 0.0,
+      0.0, 0.0, 0.5).finished();
+  return d;
 }
 
 /// d2 phi(i - ibar) / d ibar^2 = phi''(i - ibar) for the four touched bins.

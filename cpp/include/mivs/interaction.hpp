@@ -42,6 +42,50 @@ inline void image_jacobian(Scalar ix, Scalar iy, Scalar x, Scalar y, Scalar inv_
   J[5] = iy * x - ix * y;
 }
 
+/// Adds to g[6] the sum over one run of pixels of a_k J_I_v,k, the image
+/// Jacobian of `image` (row-major, `stride` values per row) at the pixels
+/// (row, col + c), c < count, for a plane at constant depth 1/inv_z, or at the
+/// per-pixel depths 1/inv_depth[c] when inv_depth is not null.
+///
+/// With J_I_v written out (image_jacobian), the row has one y, and the six
+/// sums need only five moments of x per pixel,
+///   A = sum a Ix, B = sum a Iy, Ax = sum a Ix x, Bx = sum a Iy x, Axx = sum a Ix x^2,
+/// plus Az = sum a Ix / Z, Bz, Axz with a depth map; Ix, Iy are the central
+/// differences of image_gradient.hpp in metric units (times px, py).
+inline void add_row_jacobian_sum(const Scalar* image, Eigen::Index stride, int row, int col, int count,
+                                 const Scalar* a, const Intrinsics& cam, Scalar inv_z, const Scalar* inv_depth,
+                                 Scalar* g) {
+  const Scalar* p = image + row * stride + col;
+  const Scalar inv_px = 1.0 / cam.px;
+  const Scalar x0 = (col - cam.u0) * inv_px, y = (row - cam.v0) / cam.py;
+  Scalar sa = 0.0, sb = 0.0, sax = 0.0, sbx = 0.0, saxx = 0.0, saz = 0.0, sbz = 0.0, saxz = 0.0;
+  for (int c = 0; c < count; ++c) {
+    const Scalar ac = a[c] * (p[c + 1] - p[c - 1]);  // 2 a Ix / px
+    const Scalar bc = a[c] * (p[c + stride] - p[c - stride]);
+    const Scalar x = x0 + c * inv_px;
+    sa += ac;
+    sb += bc;
+    sax += ac * x;
+    sbx += bc * x;
+    saxx += ac * x * x;
+    if (inv_depth != nullptr) {
+      saz += ac * inv_depth[c];
+      sbz += bc * inv_depth[c];
+      saxz += ac * x * inv_depth[c];
+    }
+  }
+  const Scalar fx = 0.5 * cam.px, fy = 0.5 * cam.py;
+  sa *= fx, sax *= fx, saxx *= fx, saz *= fx, saxz *= fx;
+  sb *= fy, sbx *= fy, sbz *= fy;
+  if (inv_depth != nullptr) inv_z = 0.0;  // the *z sums hold 1/Z
+  g[0] += inv_z * sa + saz;
+  g[1] += inv_z * sb + sbz;
+  g[2] -= inv_z * (sax + y * sb) + saxz + y * sbz;
+  g[3] -= y * sax + (1.0 + y * y) * sb;
+  g[4] += sa + saxx + y * sbx;
+  g[5] += sbx - y * sa;
+}
+
 /// Hessians of the inverse image motion, x_old = g(v, x), for a fronto-parallel
 /// plane at depth Z (the constant-depth assumption of [DM11, Sec. IV-A]).
 ///

@@ -32,21 +32,23 @@
 
 namespace mivs {
 
-/// The reference's bins, computed once: for pixel k, the first touched bin
-/// and the four Parzen weights phi_j(Ibar*_k).
+/// The reference's bins, computed once: for pixel k, the first touched bin,
+/// the four Parzen weights phi_j(Ibar*_k) and their Bernstein basis.
 struct ReferenceBins {
   ReferenceBins() = default;
   template <class ValueAt>
-  ReferenceBins(Eigen::Index n, ValueAt value_at, int n_bins) : first(n), w(n) {
+  ReferenceBins(Eigen::Index n, ValueAt value_at, int n_bins) : first(n), w(n), u(n) {
     const Scalar scale = n_bins / kMaxIntensity;
     for (Eigen::Index k = 0; k < n; ++k) {
       const BinPosition b = bin_position(value_at(k) * scale, n_bins);
       first[k] = b.first;
       w[k] = parzen_weights(b.t);
+      u[k] = bernstein3(b.t);
     }
   }
   std::vector<int> first;
-  std::vector<Weights4> w;
+  std::vector<Weights4> w;  ///< phi_j(Ibar*_k), the 4 touched bins
+  std::vector<Weights4> u;  ///< bernstein3(t*_k): w = parzen_from_bernstein3() u
 };
 
 /// Which Hessian to compute alongside the gradient.
