@@ -137,7 +137,9 @@ def _add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", choices=METHODS, default="mi")
     p.add_argument("--renderer", choices=RENDERERS, default="planar")
     p.add_argument("--texture", default="coffee")
-    p.add_argument("--max-iter", type=int, default=400)
+    p.add_argument("--max-iter", type=int, default=2000)
+    p.add_argument("--stall", type=int, default=300, metavar="N",
+                   help="stop a task whose error falls by < 1 %% in N iterations (0: never)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
@@ -160,11 +162,13 @@ def _sweep(args) -> int:
         return _fail(f"workers: expected >= 1, got {args.workers}")
     if args.max_iter < 1:
         return _fail(f"max_iter: expected a positive integer, got {args.max_iter}")
+    if args.stall < 0:
+        return _fail(f"stall: expected >= 0 iterations, got {args.stall}")
     from .tasks import TaskConfig, check_task
 
     out_dir = _out_dir(args.out)
     cfg = SweepConfig(grid=args.grid, rz=rz, method=args.method, renderer=args.renderer,
-                      texture=args.texture, max_iter=args.max_iter)
+                      texture=args.texture, max_iter=args.max_iter, stall_window=args.stall)
     check_task(TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, max_iter=cfg.max_iter))
     total = len(grid_tasks(cfg))
     sys.stderr.write(f"mivs: sweep of {total} tasks ({args.method}, {args.renderer}, {args.workers} workers, "

@@ -221,12 +221,19 @@ class MIServo:
         self._h_star.setflags(write=False)
         self._g_star = self._kernel.derivatives(self.reference, kind="none").gradient
         self._g_star.setflags(write=False)
+        self._last = None  # (raw image copy, prepared image, MI or None): see _prepare
 
     # -- measurements ---------------------------------------------------------------
 
     def mutual_information(self, image) -> float:
         """MI(I, I*) over the servo's pixels."""
-        return self._kernel.value(self._prepare(image))
+        img = self._prepare(image)
+        last = self._last
+        if last[1] is img and last[2] is not None:
+            return last[2]
+        value = self._kernel.value(img)
+        self._remember(img, value)
+        return value
 
     def gradient(self, image) -> np.ndarray:
         """L_MI^T = dMI/dv, shape (6,) [DM11, eq. (16)]."""
@@ -266,6 +273,7 @@ class MIServo:
         law = self.hessian_law
         kind = {"current": "full", "approx": "approx"}.get(law, "none")
         d = self._kernel.derivatives(img, kind=kind)
+        self._remember(img, d.value)
         g = d.gradient - self._g_star if self.debias else d.gradient
         if law == "none":
             return self.gain * g / np.linalg.norm(self._h_star, 2)
@@ -285,9 +293,25 @@ class MIServo:
         return _prefilter(image, self.prefilter_sigma) if self.prefilter else image
 
     def _prepare(self, image) -> np.ndarray:
+        """The checked, prefiltered image. A servo loop asks for the velocity and
+        then the MI of the same image: the last image (compared by value, so an
+        array changed in place is not mistaken for it), its prefiltered version
+        and its MI are kept for that."""
+        last = self._last
+        if last is not None:
+            arr = np.asarray(image)
+            if arr.shape == last[0].shape and arr.dtype == last[0].dtype and np.array_equal(arr, last[0]):
+                return last[1]
         img = as_image(image, "image")
         same_shape(img, self.reference)
-        return self._filter(img)
+        prepared = self._filter(img)
+        self._last = (np.array(image, copy=True), prepared, None)
+        return prepared
+
+    def _remember(self, prepared: np.ndarray, value: float) -> None:
+        last = self._last  # one read: another thread may have replaced it meanwhile
+        if last is not None and last[1] is prepared:
+            self._last = (last[0], prepared, value)
 
     def __repr__(self) -> str:
         return (

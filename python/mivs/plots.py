@@ -119,7 +119,7 @@ def plot_convergence_domain(results, path, rz0=None) -> Path:
     """Fig. 9 style: initial camera centres that converged (green) or not (red), in 3-D
     and in the slices x = 0, y = 0, z = 0 of the grid, for one rz0."""
     plt = _pyplot()
-    from .sweep import STRICT, _ok
+    from .sweep import STRICT, _ok, convergence_hull
 
     rz0 = min(r["rz0"] for r in results) if rz0 is None else rz0
     rs = [r for r in results if r["rz0"] == rz0]
@@ -127,9 +127,17 @@ def plot_convergence_domain(results, path, rz0=None) -> Path:
     ok = np.array([_ok(r, STRICT) for r in rs])
     fig = plt.figure(figsize=(14, 3.8), constrained_layout=True)
     ax = fig.add_subplot(1, 4, 1, projection="3d")
+    hull = convergence_hull(pts[ok])
+    title = f"rz0 = {rz0:.0f} deg"
+    if hull is not None:
+        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+        ax.add_collection3d(Poly3DCollection(hull.points[hull.simplices], facecolor="tab:blue", alpha=0.25,
+                                             edgecolor="tab:blue", linewidth=0.3))
+        title += f", hull {hull.volume:.2f} m^3"
     ax.scatter(*pts[ok].T, c="g", s=12, label="converged")
     ax.scatter(*pts[~ok].T, c="r", s=4, alpha=0.3, label="not converged")
-    ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title=f"rz0 = {rz0:.0f} deg")
+    ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title=title)
     ax.legend(fontsize=7)
     for k, (axis, (a, b)) in enumerate(((0, (1, 2)), (1, (0, 2)), (2, (0, 1)))):
         sub = fig.add_subplot(1, 4, 2 + k)

@@ -75,7 +75,12 @@ class StopRule:
     ``patience`` iterations in a row. It converged if its final pose error is
     below (``tol_t``, ``tol_r``). Failures: ``max_iter``, a non-finite or
     singular law, or a ``TaskStopped`` from the scene (joint limit, workspace)
-    or the ``check`` hook (MI collapse).
+    or the ``check`` hook (MI collapse). With ``stall_window`` > 0 the task also
+    stops ("stalled") when neither the translation nor the rotation error has
+    fallen by ``stall_progress`` (a fraction) over the last ``stall_window``
+    iterations: an evaluation rule for sweeps, where it ends the runs that creep
+    or wander long before ``max_iter`` (it reads the true pose, so a controller
+    never uses it).
     """
 
     max_iter: int = 300
@@ -86,10 +91,16 @@ class StopRule:
     rest_r: float = 0.0
     patience: int = 10
     max_error_t: float = float("inf")  # fail ("diverged") as soon as the error exceeds it (m)
+    stall_window: int = 0  # iterations; 0: no stall rule
+    stall_progress: float = 0.01
 
     def __post_init__(self) -> None:
         if int(self.max_iter) < 1:
             raise ValueError(f"max_iter: expected >= 1, got {self.max_iter}")
+        if int(self.stall_window) < 0:
+            raise ValueError(f"stall_window: expected >= 0 iterations, got {self.stall_window}")
+        if not 0.0 <= self.stall_progress < 1.0:
+            raise ValueError(f"stall_progress: expected a fraction in [0, 1), got {self.stall_progress}")
         for name in ("tol_t", "tol_r", "rest_t", "rest_r"):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
@@ -97,6 +108,14 @@ class StopRule:
 
     def success(self, et: float, er: float) -> bool:
         return et < self.tol_t and er < self.tol_r
+
+    def stalled(self, errors_t, errors_r) -> bool:
+        """Whether the last stall_window iterations cut neither error by stall_progress."""
+        w = int(self.stall_window)
+        if w == 0 or len(errors_t) <= w:
+            return False
+        keep = 1.0 - self.stall_progress
+        return errors_t[-1] > keep * errors_t[-1 - w] and errors_r[-1] > keep * errors_r[-1 - w]
 
 
 @dataclass
@@ -243,6 +262,8 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
             return finish("left the workspace")
         if res.errors_t[-1] > stop.max_error_t:
             return finish("diverged")
+        if stop.stalled(res.errors_t, res.errors_r):
+            return finish(f"stalled (error down by < {100 * stop.stall_progress:g} % in {stop.stall_window} iterations)")
         if progress is not None:
             progress(res.iterations, res.errors_t[-1], res.errors_r[-1])
         still = still + 1 if (step_t < stop.rest_t and step_r < stop.rest_r) else 0

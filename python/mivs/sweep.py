@@ -43,7 +43,8 @@ class SweepConfig:
     method: str = "mi"
     renderer: str = "planar"
     texture: str = "coffee"
-    max_iter: int = 400
+    max_iter: int = 2000
+    stall_window: int = 300  # a task stops when 300 iterations cut its error by < 1 % (servo.StopRule)
     extent_xy: float = 2.0
     extent_z: float = 1.0
     debias: bool = False
@@ -74,7 +75,8 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
 
 
 def _task_config(cfg: SweepConfig, start) -> TaskConfig:
-    options = {"rest_t": 1e-5, "rest_r": 1e-3, **cfg.extra}  # at rest: < 10 um per iteration
+    options = {"rest_t": 1e-5, "rest_r": 1e-3, "stall_window": cfg.stall_window,  # at rest: < 10 um per iteration
+               **cfg.extra}
     return TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, start=tuple(start),
                       max_iter=cfg.max_iter, distance=DESIRED_DISTANCE, debias=cfg.debias,
                       tol_t=STRICT[0], tol_r=STRICT[1], **options)
@@ -222,6 +224,20 @@ def _mean(records, key) -> float:
     return float(np.mean([r[key] for r in records])) if records else float("nan")
 
 
+def convergence_hull(points):
+    """scipy.spatial.ConvexHull of the converged initial camera centres (the blue
+    volume of Fig. 9a), or None with fewer than 4 points not in one plane (or
+    without scipy, which comes with the ``sim`` extra)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(pts) < 4 or np.linalg.matrix_rank(pts[1:] - pts[0], tol=1e-9) < 3:
+        return None
+    try:
+        from scipy.spatial import ConvexHull
+    except ImportError:
+        return None
+    return ConvexHull(pts)
+
+
 def table_i(results) -> list[dict]:
     """Per rz0: convergence ratios (strict, loose, 10 % of the initial error), mean path
     length and geodesic integral and mean final error over the (strictly) converged runs."""
@@ -232,6 +248,8 @@ def table_i(results) -> list[dict]:
         tenth = [r for r in rs if r.get("iterations", 0) > 0 and "final_error_t_m" in r
                  and r["final_error_t_m"] < 0.1 * r["initial_error_t_m"]]
         paper = PAPER_TABLE_I.get(int(rz), (math.nan, math.nan, math.nan))
+        hull = convergence_hull([r["grid"] for r in conv if "grid" in r])
+        volume = hull.volume if hull is not None else math.nan
         rows.append({
             "rz0_deg": rz, "tasks": len(rs),
             "convergence_pct": 100.0 * len(conv) / len(rs),
@@ -241,6 +259,9 @@ def table_i(results) -> list[dict]:
             "geodesic_integral_m2": _mean(conv, "geodesic_integral_m2"),
             "final_error_t_mm": 1e3 * _mean(conv, "final_error_t_m"),
             "final_error_r_deg": _mean(conv, "final_error_r_deg"),
+            "iterations": _mean(conv, "iterations"),
+            # the paper: "a sphere ... with a radius of about 1 m"
+            "hull_volume_m3": volume, "hull_radius_m": (3.0 * volume / (4.0 * math.pi)) ** (1.0 / 3.0),
             "paper_convergence_pct": paper[0], "paper_path_length_m": paper[1], "paper_geodesic_integral_m2": paper[2],
         })
     return rows
@@ -248,14 +269,15 @@ def table_i(results) -> list[dict]:
 
 def format_table(rows) -> str:
     head = ("| rz0 (deg) | tasks | convergence % (paper) | loose 1 cm/1 deg % | 10 % of initial % | "
-            "path length m (paper) | integral m^2 (paper) | final error mm, deg |")
-    lines = [head, "|---|---|---|---|---|---|---|---|"]
+            "path length m (paper) | integral m^2 (paper) | final error mm, deg | iterations | hull m^3 (radius m) |")
+    lines = [head, "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['rz0_deg']:.0f} | {r['tasks']} | {r['convergence_pct']:.1f} ({r['paper_convergence_pct']}) | "
                      f"{r['convergence_loose_pct']:.1f} | {r['convergence_tenth_pct']:.1f} | "
                      f"{r['path_length_m']:.2f} ({r['paper_path_length_m']}) | "
                      f"{r['geodesic_integral_m2']:.3f} ({r['paper_geodesic_integral_m2']}) | "
-                     f"{r['final_error_t_mm']:.3f}, {r['final_error_r_deg']:.3f} |")
+                     f"{r['final_error_t_mm']:.3f}, {r['final_error_r_deg']:.3f} | {r['iterations']:.0f} | "
+                     f"{r['hull_volume_m3']:.2f} ({r['hull_radius_m']:.2f}) |")
     return "\n".join(lines) + "\n"
 
 

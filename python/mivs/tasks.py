@@ -115,6 +115,8 @@ class TaskConfig:
     rest_r: float = 1e-4
     patience: int = 10
     diverge_factor: float = 3.0  # fail once the error exceeds this times the initial one (+ 0.1 m)
+    stall_window: int = 0  # iterations; > 0: stop when the error falls by < stall_progress in them
+    stall_progress: float = 0.01
     max_linear: float = 0.5  # velocity saturation (m/s, rad/s), applied by scaling the twist
     max_angular: float = 1.0
 
@@ -341,7 +343,8 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
         et0, _ = pose_error(pose0, w_T_cd)
         stop = StopRule(max_iter=cfg.max_iter, tol_t=cfg.tol_t, tol_r=cfg.tol_r, stop_on_success=False,
                         rest_t=cfg.rest_t, rest_r=cfg.rest_r, patience=cfg.patience,
-                        max_error_t=cfg.diverge_factor * et0 + 0.1)
+                        max_error_t=cfg.diverge_factor * et0 + 0.1, stall_window=cfg.stall_window,
+                        stall_progress=cfg.stall_progress)
         safety = Safety(max_linear=cfg.max_linear, max_angular=cfg.max_angular, workspace=WORKSPACE)
         res = servo_loop(render, law, pose0, w_T_cd, dt=cfg.dt, stop=stop, move=sim.move, cost=cost,
                          check=check, progress=progress, safety=safety)

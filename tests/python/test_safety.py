@@ -1,5 +1,6 @@
 """The servo loop's guards: saturation, workspace, non-finite values; and a soak test."""
 
+import cv2
 import mivs
 import numpy as np
 import pytest
@@ -20,8 +21,8 @@ class ConstantLaw:
 
 
 def _run(law, **kw):
-    return servo_loop(lambda pose: np.zeros((4, 4)), law, START, DESIRED,
-                      stop=StopRule(max_iter=kw.pop("max_iter", 50), tol_t=0, tol_r=0), **kw)
+    stop = StopRule(max_iter=kw.pop("max_iter", 50), tol_t=0, tol_r=0, stall_window=kw.pop("stop_window", 0))
+    return servo_loop(lambda pose: np.zeros((4, 4)), law, START, DESIRED, stop=stop, **kw)
 
 
 def test_saturation_scales_the_whole_twist():
@@ -110,3 +111,43 @@ def test_a_task_run_twice_gives_identical_numbers(renderer):
     runs = [run_task(TaskConfig(renderer=renderer, start=PAPER_TASKS["nominal"], max_iter=40)).summary
             for _ in range(2)]
     assert [r[k] for k in keys for r in runs[:1]] == [r[k] for k in keys for r in runs[1:]]
+
+
+class TowardGoal:
+    """Moves a tenth of the way to the desired pose each iteration (ideal law)."""
+
+    def __init__(self, goal):
+        self.goal = goal
+        self.pose = START
+
+    def velocity(self, image):
+        c_T_goal = np.linalg.inv(self.pose) @ self.goal
+        return 0.1 * np.concatenate([c_T_goal[:3, 3], cv2.Rodrigues(c_T_goal[:3, :3])[0].ravel()])
+
+
+def test_a_stalled_task_stops_after_the_window():
+    res = _run(ConstantLaw([0.0] * 6), stop_window=10)
+    assert not res.converged and res.reason.startswith("stalled")
+    assert res.iterations == 10  # no progress from the initial pose over 10 iterations
+    res = _run(ConstantLaw([0.0] * 6), stop_window=0)
+    assert res.reason == "iteration limit" and res.iterations == 50
+
+
+def test_the_stall_rule_leaves_converging_tasks_alone():
+    law = TowardGoal(DESIRED)
+
+    def move(pose, v, dt):
+        law.pose = pose @ mivs.expm_twist(v * dt)
+        return law.pose
+
+    res = servo_loop(lambda pose: np.zeros((4, 4)), law, START, DESIRED, move=move,
+                     stop=StopRule(max_iter=60, tol_t=0, tol_r=0, stall_window=10, stall_progress=0.5))
+    assert res.reason == "iteration limit"
+    assert res.errors_t[-1] < 0.01 * res.errors_t[0]
+
+
+@pytest.mark.parametrize(("kw", "match"), [({"stall_window": -1}, "stall_window"),
+                                           ({"stall_progress": 1.0}, "stall_progress")])
+def test_bad_stall_rules_are_refused(kw, match):
+    with pytest.raises(ValueError, match=match):
+        StopRule(**kw)

@@ -78,3 +78,18 @@ def test_trajectory_metrics_on_known_paths():
     length, integral = trajectory_metrics(bent, goal)
     assert length == pytest.approx(2 * np.sqrt(0.5))
     assert integral == pytest.approx(2 * 0.25 * np.sqrt(0.5))
+
+
+def test_the_mi_of_the_last_velocity_image_is_reused_only_for_the_same_values(scene, camera, desired_pose):
+    """MIServo keeps the MI of the image of its last velocity call (a servo loop asks
+    for both); an array changed in place afterwards is recomputed, not mistaken for it."""
+    ref = scene.render(desired_pose)
+    img = scene.render(mivs.pose_from_offset(desired_pose, START))
+    servo, fresh = mivs.MIServo(ref, camera), mivs.MIServo(ref, camera)
+    servo.velocity(img)
+    assert servo.mutual_information(img) == fresh.mutual_information(img)
+    changed = img.copy()
+    servo.velocity(changed)
+    changed[40:80, 40:80] = 0.0
+    assert servo.mutual_information(changed) == fresh.mutual_information(changed)
+    assert servo.mutual_information(changed) != fresh.mutual_information(img)

@@ -109,3 +109,18 @@ def test_sweep_cli(tmp_path, capsys):
     assert "| 0 | 8 |" in capsys.readouterr().out
     assert main(["sweep", "--rz", "zero", "--out", str(tmp_path)]) == 2
     assert main(["sweep", "--grid", "0", "--out", str(tmp_path)]) == 2
+
+
+def test_convergence_hull_of_known_shapes():
+    cube = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-0.5, 0.5)], dtype=float)
+    hull = sweep.convergence_hull(np.vstack([cube, [[0.0, 0.0, 0.0]]]))  # an inner point changes nothing
+    assert hull.volume == pytest.approx(4.0)
+    assert sweep.convergence_hull(cube[:3]) is None  # too few points
+    assert sweep.convergence_hull(cube[cube[:, 2] > 0]) is None  # all in one plane
+    recs = [{"id": str(k), "rz0": 0.0, "grid": list(p), "iterations": 5, "initial_error_t_m": 1.0,
+             "final_error_t_m": 1e-5, "final_error_r_deg": 1e-3, "path_length_m": 1.0, "geodesic_integral_m2": 0.1}
+            for k, p in enumerate(cube)]
+    (row,) = table_i(recs)
+    assert row["hull_volume_m3"] == pytest.approx(4.0)
+    assert row["hull_radius_m"] == pytest.approx((3.0 / np.pi) ** (1 / 3))  # the sphere of the same volume
+    assert row["iterations"] == 5.0

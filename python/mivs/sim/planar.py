@@ -67,6 +67,9 @@ class PlanarScene:
             ]
         )
         self._ones = np.ones_like(self.texture)
+        # OpenCV warps float32 about 5x faster than float64; textures are 8-bit
+        # images, exact in float32 (a float texture is rounded to ~1e-5 grey level).
+        self._texture32 = self.texture.astype(np.float32)
 
     def homography(self, w_T_c: np.ndarray) -> np.ndarray:
         """3x3 map from image pixels to texture pixels for the camera pose w_T_c."""
@@ -91,7 +94,7 @@ class PlanarScene:
         mask of pixels that see the texture (others are 0)."""
         h = self.homography(w_T_c)
         flags = self.interpolation | cv2.WARP_INVERSE_MAP
-        img = cv2.warpPerspective(self.texture, h, self.size, flags=flags,
+        img = cv2.warpPerspective(self._texture32, h, self.size, flags=flags,
                                   borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
         img = np.clip(img.astype(np.float64), 0.0, 255.0)
         if not with_mask:
