@@ -13,13 +13,14 @@ _os.environ.setdefault("MUJOCO_GL", "egl")
 from . import _core  # noqa: E402
 from .camera import CameraIntrinsics  # noqa: E402
 from .geometry import expm_twist, pose_error, pose_from_offset
-from .mi import CoarseToFineServo, MIServo, mutual_information, mutual_information_256, prefilter
+from .mi import AdaptiveGainServo, CoarseToFineServo, MIServo, mutual_information, mutual_information_256, prefilter
 from .photometric import PhotometricServo
 
 __version__ = "0.1.0"
 
 __all__ = [
     "CameraIntrinsics",
+    "AdaptiveGainServo",
     "CoarseToFineServo",
     "MIServo",
     "PhotometricServo",

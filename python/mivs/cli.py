@@ -140,6 +140,7 @@ def _add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-iter", type=int, default=2000)
     p.add_argument("--stall", type=int, default=300, metavar="N",
                    help="stop a task whose error falls by < 1 %% in N iterations (0: never)")
+    p.add_argument("--size", default="320x240", help="image size WxH (the paper: 320x240)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
@@ -148,7 +149,7 @@ def _add_sweep_arguments(p: argparse.ArgumentParser) -> None:
 
 def _sweep(args) -> int:
     from .plots import plot_convergence_domain
-    from .sweep import SweepConfig, format_table, grid_tasks, run_sweep
+    from .sweep import SweepConfig, format_table, grid_tasks, run_sweep, timing_summary
 
     try:
         rz = tuple(float(x) for x in args.rz.replace(",", " ").split())
@@ -164,11 +165,18 @@ def _sweep(args) -> int:
         return _fail(f"max_iter: expected a positive integer, got {args.max_iter}")
     if args.stall < 0:
         return _fail(f"stall: expected >= 0 iterations, got {args.stall}")
+    try:
+        size = tuple(int(v) for v in args.size.lower().split("x"))
+    except ValueError:
+        size = ()
+    if len(size) != 2 or min(size) < 8:
+        return _fail(f"size: expected WxH with W, H >= 8, e.g. 320x240, got {args.size!r}")
     from .tasks import TaskConfig, check_task
 
     out_dir = _out_dir(args.out)
     cfg = SweepConfig(grid=args.grid, rz=rz, method=args.method, renderer=args.renderer,
-                      texture=args.texture, max_iter=args.max_iter, stall_window=args.stall)
+                      texture=args.texture, max_iter=args.max_iter, stall_window=args.stall,
+                      extra={"size": size} if size != (320, 240) else {})
     check_task(TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, max_iter=cfg.max_iter))
     total = len(grid_tasks(cfg))
     sys.stderr.write(f"mivs: sweep of {total} tasks ({args.method}, {args.renderer}, {args.workers} workers, "
@@ -194,6 +202,11 @@ def _sweep(args) -> int:
         sys.stderr.write(f"mivs: warning: results.jsonl {line} was corrupt; its task was run again\n")
     plot_convergence_domain(res["results"], out_dir / "fig9.png")
     print(format_table(res["table"]), end="")
+    t = timing_summary(res["results"])
+    if t["tasks"]:
+        print(f"{t['tasks']} tasks timed: {t['s_per_task']:.2f} s per task on one worker, {t['iterations']:.0f} "
+              f"iterations per task, {t['ms_per_iteration']:.2f} ms per iteration (render {t['render_ms']:.2f} ms, "
+              f"law {t['law_ms']:.2f} ms, loop {t['other_ms']:.2f} ms)")
     print(f"outputs in {out_dir}/ (results.jsonl, table_i.md/.csv/.json, fig9.png)")
     return 0
 

@@ -367,3 +367,42 @@ class CoarseToFineServo:
 
     def mutual_information(self, image) -> float:
         return self.levels[-1].mutual_information(image)
+
+
+class AdaptiveGainServo:
+    """Eq. (21) with a gain that grows while MI increases (an addition to the paper).
+
+    The direction is the paper's, -H*^-1 L_MI^T, from ``law`` (an ``MIServo`` or a
+    ``CoarseToFineServo``); the velocity is multiplied by a factor m that grows by
+    ``up`` after each iteration that increased MI and falls by ``down`` (never
+    below 1) after one that did not, up to ``max_factor``. Far from the optimum,
+    where the Newton step with H* is a small fraction of the distance, the camera
+    then travels; near it, where MI stops increasing, m returns to 1 and the law
+    is the paper's. The rule reads the MI of the images only, never the true pose.
+    """
+
+    def __init__(self, law, up: float = 1.1, down: float = 0.5, max_factor: float = 20.0) -> None:
+        self.law = law
+        self.up = as_positive(up, "up")
+        self.down = as_positive(down, "down")
+        if self.up <= 1.0 or self.down >= 1.0:
+            raise ValueError(f"up, down: expected up > 1 > down, got {up}, {down}")
+        self.max_factor = as_positive(max_factor, "max_factor")
+        if self.max_factor < 1.0:
+            raise ValueError(f"max_factor: expected >= 1, got {max_factor}")
+        self.factor = 1.0
+        self.factors: list[float] = []
+        self._last_mi = None
+
+    def velocity(self, image) -> np.ndarray:
+        v = self.law.velocity(image)
+        mi = self.law.mutual_information(image)  # the value of this image's velocity call, reused
+        if self._last_mi is not None:
+            grew = mi > self._last_mi
+            self.factor = min(self.factor * self.up, self.max_factor) if grew else max(self.factor * self.down, 1.0)
+        self._last_mi = mi
+        self.factors.append(self.factor)
+        return self.factor * v
+
+    def mutual_information(self, image) -> float:
+        return self.law.mutual_information(image)

@@ -16,6 +16,7 @@ import csv
 import json
 import math
 import os
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -75,7 +76,9 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
 
 
 def _task_config(cfg: SweepConfig, start) -> TaskConfig:
-    options = {"rest_t": 1e-5, "rest_r": 1e-3, "stall_window": cfg.stall_window,  # at rest: < 10 um per iteration
+    # at rest: < 10 um per iteration; diverged: 3x the initial error + 0.5 m (a start turned about
+    # its optical axis detours by 10 cm or more on its way back)
+    options = {"rest_t": 1e-5, "rest_r": 1e-3, "stall_window": cfg.stall_window, "diverge_margin": 0.5,
                **cfg.extra}
     return TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, start=tuple(start),
                       max_iter=cfg.max_iter, distance=DESIRED_DISTANCE, debias=cfg.debias,
@@ -86,14 +89,34 @@ def run_one(cfg: SweepConfig, task: dict) -> dict:
     """One task of the sweep as a JSON-ready record (never raises for a bad pose)."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     record = {"id": task["id"], "rz0": task["rz0"], "grid": task["grid"], "start": task["start"]}
+    t0 = time.perf_counter()
     try:
         out = run_task(_task_config(cfg, task["start"]))
     except ValueError as exc:  # e.g. the start sees nothing of the reference
-        return {**record, "converged": False, "reason": f"invalid start: {exc}", "iterations": 0}
+        return {**record, "converged": False, "reason": f"invalid start: {exc}", "iterations": 0,
+                "timing": {"task_s": time.perf_counter() - t0}}
     s = out.summary
     keys = ("converged", "reason", "iterations", "initial_error_t_m", "initial_error_r_deg", "final_error_t_m",
             "final_error_r_deg", "path_length_m", "geodesic_integral_m2", "initial_visible_fraction")
-    return {**record, **{k: s[k] for k in keys}}
+    # timings vary from run to run; everything else is identical whatever the workers and backend
+    timing = {"task_s": time.perf_counter() - t0, "render_ms": s["ms_per_iteration_render"],
+              "law_ms": s["ms_per_iteration_kernel"]}
+    return {**record, **{k: s[k] for k in keys}, "timing": timing}
+
+
+def timing_summary(results) -> dict:
+    """Per-task cost of the timed records: seconds per task (one worker), iterations per
+    task, and the milliseconds per iteration spent rendering, in the law and in the loop."""
+    timed = [r for r in results if "timing" in r and r.get("iterations", 0) > 0]
+    if not timed:
+        return {"tasks": 0}
+    iters = sum(r["iterations"] for r in timed)
+    task_s = sum(r["timing"]["task_s"] for r in timed)
+    render = sum(r["timing"]["render_ms"] * r["iterations"] for r in timed) / iters
+    law = sum(r["timing"]["law_ms"] * r["iterations"] for r in timed) / iters
+    per_iter = 1e3 * task_s / iters
+    return {"tasks": len(timed), "s_per_task": task_s / len(timed), "iterations": iters / len(timed),
+            "ms_per_iteration": per_iter, "render_ms": render, "law_ms": law, "other_ms": per_iter - render - law}
 
 
 def load_results(path) -> tuple[dict, list[str]]:

@@ -19,7 +19,7 @@ from ._validate import as_bins, as_choice, as_positive
 from .baselines import HybridServo, SiftServo
 from .camera import CameraIntrinsics
 from .geometry import expm_twist, pose_error, pose_from_offset
-from .mi import CoarseToFineServo, MIServo
+from .mi import AdaptiveGainServo, CoarseToFineServo, MIServo
 from .photometric import PhotometricServo
 from .servo import Safety, ServoResult, StopRule, TaskStopped, servo_loop, trajectory_metrics
 from .sim.common import DRAPE_RELIEF, NOISE_SIGMA, SPLIT_SHADOW
@@ -28,7 +28,7 @@ from .textures import MULTIMODAL, TEXTURES, load_image, load_texture
 
 __all__ = ["METHODS", "PAPER_TASKS", "RENDERERS", "TaskConfig", "TaskOutcome", "check_task", "parse_start", "run_task"]
 
-METHODS = ("mi", "ssd", "sift", "hybrid", "mi-c2f", "mi-depth")
+METHODS = ("mi", "ssd", "sift", "hybrid", "mi-c2f", "mi-depth", "mi-adapt", "mi-c2f-adapt")
 #: Prefilter widths (px) of the coarse-to-fine MI law "mi-c2f" (ours, not the paper's).
 C2F_SIGMAS = (8.0, 4.0, 2.0, 1.0)
 RENDERERS = ("mujoco", "planar")
@@ -114,7 +114,8 @@ class TaskConfig:
     rest_t: float = 1e-6  # at rest: per-iteration motion below these for `patience` iterations
     rest_r: float = 1e-4
     patience: int = 10
-    diverge_factor: float = 3.0  # fail once the error exceeds this times the initial one (+ 0.1 m)
+    diverge_factor: float = 3.0  # fail once the error exceeds this times the initial one + diverge_margin
+    diverge_margin: float = 0.1  # m
     stall_window: int = 0  # iterations; > 0: stop when the error falls by < stall_progress in them
     stall_progress: float = 0.01
     max_linear: float = 0.5  # velocity saturation (m/s, rad/s), applied by scaling the twist
@@ -132,7 +133,7 @@ class TaskConfig:
                              f"perturb={self.perturb!r}")
         if isinstance(self.max_iter, bool) or int(self.max_iter) != self.max_iter or self.max_iter < 1:
             raise ValueError(f"max_iter: expected a positive integer, got {self.max_iter!r}")
-        for name in ("width_m", "distance", "gain", "dt", "max_linear", "max_angular"):
+        for name in ("width_m", "distance", "gain", "dt", "max_linear", "max_angular", "diverge_margin"):
             as_positive(getattr(self, name), name)
         as_bins(self.bins)
         return self
@@ -274,9 +275,15 @@ def _law(cfg: TaskConfig, reference, camera, depth_map=None):
         depth = cfg.distance if cfg.method == "mi" else depth_map
         law = MIServo(reference, camera, depth=depth, bins=cfg.bins, gain=cfg.gain, debias=cfg.debias)
         return law, law.mutual_information, _mi_collapse(law, reference)
-    if cfg.method == "mi-c2f":
+    if cfg.method in ("mi-c2f", "mi-c2f-adapt"):
         law = CoarseToFineServo(reference, camera, depth=cfg.distance, gain=cfg.gain, sigmas=C2F_SIGMAS, dt=cfg.dt,
                                 bins=cfg.bins, debias=cfg.debias)
+        if cfg.method == "mi-c2f-adapt":
+            law = AdaptiveGainServo(law)
+        return law, law.mutual_information, _mi_collapse(law, reference)
+    if cfg.method == "mi-adapt":
+        law = AdaptiveGainServo(MIServo(reference, camera, depth=cfg.distance, bins=cfg.bins, gain=cfg.gain,
+                                        debias=cfg.debias))
         return law, law.mutual_information, _mi_collapse(law, reference)
     if cfg.method == "ssd":
         law = PhotometricServo(reference, camera, depth=cfg.distance, gain=cfg.gain, mu=cfg.mu)
@@ -343,7 +350,7 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
         et0, _ = pose_error(pose0, w_T_cd)
         stop = StopRule(max_iter=cfg.max_iter, tol_t=cfg.tol_t, tol_r=cfg.tol_r, stop_on_success=False,
                         rest_t=cfg.rest_t, rest_r=cfg.rest_r, patience=cfg.patience,
-                        max_error_t=cfg.diverge_factor * et0 + 0.1, stall_window=cfg.stall_window,
+                        max_error_t=cfg.diverge_factor * et0 + cfg.diverge_margin, stall_window=cfg.stall_window,
                         stall_progress=cfg.stall_progress)
         safety = Safety(max_linear=cfg.max_linear, max_angular=cfg.max_angular, workspace=WORKSPACE)
         res = servo_loop(render, law, pose0, w_T_cd, dt=cfg.dt, stop=stop, move=sim.move, cost=cost,

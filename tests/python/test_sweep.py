@@ -14,7 +14,8 @@ SMALL = SweepConfig(grid=2, rz=(0, 20), max_iter=15)
 
 
 def _strip(results):
-    return sorted(json.dumps(r, sort_keys=True) for r in results)
+    """The records without their timings, which vary from run to run."""
+    return sorted(json.dumps({k: v for k, v in r.items() if k != "timing"}, sort_keys=True) for r in results)
 
 
 def test_grid_follows_the_paper_protocol():
