@@ -67,6 +67,8 @@ def _add_task_arguments(p: argparse.ArgumentParser, *, demo: bool) -> None:
                        help="initial pose from the desired one, camera frame: 'tx ty tz rx ry rz' (m, deg); "
                             "default: the paper's nominal task")
         p.add_argument("--scene", choices=SCENES, default="plane")
+        p.add_argument("--tilt", type=float, default=0.0,
+                       help="desired view turned about its x axis (deg): the plane seen obliquely")
         p.add_argument("--perturb", choices=PERTURBATIONS, default="none")
         p.add_argument("--gain", type=float, default=20.0, help="lambda (1/s), default 20")
         p.add_argument("--debias", action="store_true", help="regulate L_MI - L_MI(I*) (see README)")
@@ -141,6 +143,8 @@ def _add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stall", type=int, default=300, metavar="N",
                    help="stop a task whose error falls by < 1 %% in N iterations (0: never)")
     p.add_argument("--size", default="320x240", help="image size WxH (the paper: 320x240)")
+    p.add_argument("--tilt", type=float, default=0.0,
+                   help="desired view turned about its x axis (deg); the starts look at what it sees")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
@@ -175,9 +179,10 @@ def _sweep(args) -> int:
 
     out_dir = _out_dir(args.out)
     cfg = SweepConfig(grid=args.grid, rz=rz, method=args.method, renderer=args.renderer,
-                      texture=args.texture, max_iter=args.max_iter, stall_window=args.stall,
+                      texture=args.texture, max_iter=args.max_iter, stall_window=args.stall, tilt=args.tilt,
                       extra={"size": size} if size != (320, 240) else {})
-    check_task(TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, max_iter=cfg.max_iter))
+    check_task(TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, max_iter=cfg.max_iter,
+                          tilt=cfg.tilt))
     total = len(grid_tasks(cfg))
     sys.stderr.write(f"mivs: sweep of {total} tasks ({args.method}, {args.renderer}, {args.workers} workers, "
                      f"{args.backend}) into {out_dir}/\n")
@@ -350,7 +355,8 @@ def _task(args) -> int:
         cfg = TaskConfig(method=args.method, texture=args.texture,
                          start=args.start if args.start is not None else PAPER_TASKS["nominal"],
                          scene=args.scene, perturb=args.perturb, renderer=args.renderer,
-                         max_iter=args.max_iter, gain=args.gain, debias=args.debias, seed=args.seed)
+                         max_iter=args.max_iter, gain=args.gain, debias=args.debias, seed=args.seed,
+                         tilt=args.tilt)
     check_task(cfg)
     return _run(args, cfg)
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .tasks import METHODS, TaskConfig, look_at_start, run_task
+from .tasks import METHODS, TaskConfig, desired_pose, look_at_start, run_task, view_centre
 
 __all__ = ["PAPER_TABLE_I", "SweepConfig", "grid_tasks", "load_results", "run_sweep", "table_i"]
 
@@ -49,6 +49,7 @@ class SweepConfig:
     extent_xy: float = 2.0
     extent_z: float = 1.0
     debias: bool = False
+    tilt: float = 0.0  # desired view turned about its x axis (deg); the starts look at what it sees
     extra: dict = field(default_factory=dict)  # further TaskConfig fields
 
 
@@ -59,6 +60,8 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
         raise ValueError(f"grid: expected >= 1 points per axis, got {cfg.grid}")
     xs = np.linspace(-cfg.extent_xy, cfg.extent_xy, n) if n > 1 else np.zeros(1)
     zs = np.linspace(-cfg.extent_z, cfg.extent_z, n) if n > 1 else np.zeros(1)
+    w_T_cd = desired_pose(DESIRED_DISTANCE, cfg.tilt)
+    target = view_centre(w_T_cd)
     tasks = []
     for rz in cfg.rz:
         for i, x in enumerate(xs):
@@ -66,10 +69,11 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
                 for k, z in enumerate(zs):
                     tid = f"rz{int(rz)}_{i}_{j}_{k}"
                     height = DESIRED_DISTANCE + z
-                    if abs(x) < 1e-12 and abs(y) < 1e-12:
+                    if abs(x) < 1e-12 and abs(y) < 1e-12 and cfg.tilt == 0.0:
                         start = (0.0, 0.0, -z, 0.0, 0.0, float(rz))  # on the axis: no look-at needed
                     else:
-                        start = look_at_start(DESIRED_DISTANCE, (x, y, height), float(rz))
+                        start = look_at_start(DESIRED_DISTANCE, (x, y, height), float(rz), target=target,
+                                              w_T_cd=w_T_cd)
                     tasks.append({"id": tid, "rz0": float(rz), "grid": [float(x), float(y), float(z)],
                                   "start": list(start)})
     return tasks
@@ -81,7 +85,7 @@ def _task_config(cfg: SweepConfig, start) -> TaskConfig:
     options = {"rest_t": 1e-5, "rest_r": 1e-3, "stall_window": cfg.stall_window, "diverge_margin": 0.5,
                **cfg.extra}
     return TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, start=tuple(start),
-                      max_iter=cfg.max_iter, distance=DESIRED_DISTANCE, debias=cfg.debias,
+                      max_iter=cfg.max_iter, distance=DESIRED_DISTANCE, debias=cfg.debias, tilt=cfg.tilt,
                       tol_t=STRICT[0], tol_r=STRICT[1], **options)
 
 

@@ -57,10 +57,28 @@ def parse_start(text) -> tuple[float, ...]:
     return values
 
 
-def look_at_start(distance, position, rz_deg, target=(0.0, 0.0)) -> tuple[float, ...]:
+def desired_pose(distance: float, tilt_deg: float = 0.0, scene: str = "plane") -> np.ndarray:
+    """w_T_cd of a task: ``distance`` above the surface (its mean for the drape), looking
+    straight down, then turned by ``tilt_deg`` about its own x axis (a plane seen obliquely)."""
+    height = distance + (DRAPE_RELIEF / 2 if scene == "drape" else 0.0)
+    w_T_cd = fronto_parallel_pose(height)
+    return pose_from_offset(w_T_cd, [0.0, 0.0, 0.0, tilt_deg, 0.0, 0.0]) if tilt_deg else w_T_cd
+
+
+def view_centre(w_T_c: np.ndarray) -> tuple[float, float]:
+    """Where the optical axis of w_T_c meets the plane z = 0 (world x, y)."""
+    c, d = w_T_c[:3, 3], w_T_c[:3, 2]
+    if d[2] * c[2] >= 0:
+        raise ValueError("tilt: the optical axis does not meet the plane")
+    p = c - c[2] / d[2] * d
+    return float(p[0]), float(p[1])
+
+
+def look_at_start(distance, position, rz_deg, target=(0.0, 0.0), w_T_cd=None) -> tuple[float, ...]:
     """Start offset (camera frame of the desired pose, m and deg) of a camera at
     ``position`` (world, m) looking at ``target`` on the plane, turned by ``rz_deg``
-    about its optical axis: the protocol of [DM11, Sec. VI-A]."""
+    about its optical axis: the protocol of [DM11, Sec. VI-A]. The desired pose is
+    ``w_T_cd``, by default fronto-parallel at ``distance``."""
     c = np.asarray(position, dtype=float)
     z = np.array([target[0], target[1], 0.0]) - c
     z /= np.linalg.norm(z)
@@ -72,7 +90,7 @@ def look_at_start(distance, position, rz_deg, target=(0.0, 0.0)) -> tuple[float,
     w_T_c = np.eye(4)
     w_T_c[:3, :3] = np.stack([x, y, z], axis=1) @ rz
     w_T_c[:3, 3] = c
-    cd_T_c = np.linalg.inv(fronto_parallel_pose(distance)) @ w_T_c
+    cd_T_c = np.linalg.inv(fronto_parallel_pose(distance) if w_T_cd is None else w_T_cd) @ w_T_c
     rvec = cv2.Rodrigues(cd_T_c[:3, :3])[0].ravel()
     return tuple(float(v) for v in np.concatenate([cd_T_c[:3, 3], np.degrees(rvec)]))
 
@@ -101,6 +119,7 @@ class TaskConfig:
     max_iter: int = 1500
     width_m: float = 2.4  # metric width of the texture
     distance: float = 1.0  # desired camera height above the surface (mean height for the drape)
+    tilt: float = 0.0  # desired camera turned about its x axis (deg): the plane seen obliquely
     fovy: float = 60.0
     size: tuple = (320, 240)
     gain: float = 20.0  # lambda (1/s); with dt = 0.04 s each step is 0.8 of the Newton step
@@ -136,6 +155,8 @@ class TaskConfig:
         for name in ("width_m", "distance", "gain", "dt", "max_linear", "max_angular", "diverge_margin"):
             as_positive(getattr(self, name), name)
         as_bins(self.bins)
+        if not (np.isfinite(self.tilt) and abs(self.tilt) <= 60.0):
+            raise ValueError(f"tilt: expected an angle within [-60, 60] deg, got {self.tilt}")
         return self
 
     def texture_image(self) -> np.ndarray:
@@ -270,28 +291,33 @@ def _mi_collapse(law, reference):
     return check
 
 
+def _constant_depth(cfg: TaskConfig) -> float:
+    """The constant Z of the laws: the depth of the surface at the image centre."""
+    return cfg.distance / math.cos(math.radians(cfg.tilt))
+
+
 def _law(cfg: TaskConfig, reference, camera, depth_map=None):
     if cfg.method in ("mi", "mi-depth"):
-        depth = cfg.distance if cfg.method == "mi" else depth_map
+        depth = _constant_depth(cfg) if cfg.method == "mi" else depth_map
         law = MIServo(reference, camera, depth=depth, bins=cfg.bins, gain=cfg.gain, debias=cfg.debias)
         return law, law.mutual_information, _mi_collapse(law, reference)
     if cfg.method in ("mi-c2f", "mi-c2f-adapt"):
-        law = CoarseToFineServo(reference, camera, depth=cfg.distance, gain=cfg.gain, sigmas=C2F_SIGMAS, dt=cfg.dt,
+        law = CoarseToFineServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, sigmas=C2F_SIGMAS, dt=cfg.dt,
                                 bins=cfg.bins, debias=cfg.debias)
         if cfg.method == "mi-c2f-adapt":
             law = AdaptiveGainServo(law)
         return law, law.mutual_information, _mi_collapse(law, reference)
     if cfg.method == "mi-adapt":
-        law = AdaptiveGainServo(MIServo(reference, camera, depth=cfg.distance, bins=cfg.bins, gain=cfg.gain,
+        law = AdaptiveGainServo(MIServo(reference, camera, depth=_constant_depth(cfg), bins=cfg.bins, gain=cfg.gain,
                                         debias=cfg.debias))
         return law, law.mutual_information, _mi_collapse(law, reference)
     if cfg.method == "ssd":
-        law = PhotometricServo(reference, camera, depth=cfg.distance, gain=cfg.gain, mu=cfg.mu)
+        law = PhotometricServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, mu=cfg.mu)
         return law, law.cost, None
     if cfg.method == "sift":
-        law = SiftServo(reference, camera, depth=cfg.distance, gain=cfg.gain)
+        law = SiftServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain)
         return law, law.cost, None
-    law = HybridServo(reference, camera, depth=cfg.distance, gain=cfg.gain, bins=cfg.bins, debias=cfg.debias)
+    law = HybridServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, bins=cfg.bins, debias=cfg.debias)
     return law, law.cost, None
 
 
@@ -307,8 +333,7 @@ def _prepare(cfg: TaskConfig):
     cfg.validate()
     texture = cfg.texture_image()
     camera = CameraIntrinsics.from_fovy(cfg.fovy, *cfg.size)
-    height = cfg.distance + (DRAPE_RELIEF / 2 if cfg.scene == "drape" else 0.0)
-    w_T_cd = fronto_parallel_pose(height)
+    w_T_cd = desired_pose(cfg.distance, cfg.tilt, cfg.scene)
     w_T_c0 = pose_from_offset(w_T_cd, cfg.start)
     visible = visible_fraction(camera, cfg.size, w_T_c0, w_T_cd)
     if visible == 0.0:

@@ -60,6 +60,11 @@ def test_a_diverging_task_is_a_result_not_an_error(tmp_path):
         (["servo", "--max-iter", "0", "--renderer", "planar"], "max_iter"),
         (["servo", "--gain", "-1", "--renderer", "planar"], "gain"),
         (["servo", "--out", "/proc/forbidden", "--renderer", "planar", "--max-iter", "1"], "out"),
+        (["servo", "--tilt", "80", "--renderer", "planar"], "tilt"),
+        (["sweep", "--tilt", "-70", "--grid", "1"], "tilt"),
+        (["sweep", "--stall", "-1", "--grid", "1"], "stall"),
+        (["sweep", "--size", "320by240", "--grid", "1"], "size"),
+        (["sweep", "--size", "4x4", "--grid", "1"], "size"),
         (["fly"], "invalid choice"),
     ],
 )

@@ -52,3 +52,39 @@ def test_bad_depth_maps_are_refused(camera):
     bad[3, 3] = np.nan
     with pytest.raises(ValueError, match="depth: a depth map must be finite"):
         mivs.MIServo(ref, camera, depth=bad)
+
+
+def _task(method, start, **kw):
+    from mivs.tasks import TaskConfig, run_task
+
+    return run_task(TaskConfig(method=method, renderer="planar", start=start, max_iter=300, **kw)).summary
+
+
+def test_depth_aware_mi_converges_where_eq21_does():
+    from mivs.tasks import PAPER_TASKS
+
+    s = _task("mi-depth", PAPER_TASKS["nominal"])
+    assert s["converged"] and s["final_error_t_m"] < 1e-3 and s["final_error_r_deg"] < 0.1, s["reason"]
+
+
+def test_depth_aware_mi_converges_on_a_tilted_plane_where_eq21_diverges():
+    """30 degrees of tilt, 8 cm / 7 deg off: with one Z (the depth at the image centre)
+    eq. (21) runs away at full speed; with the desired view's depth map it converges."""
+    start = (0.06, -0.04, 0.03, 4, -3, 5)
+    paper = _task("mi", start, tilt=30.0)
+    ours = _task("mi-depth", start, tilt=30.0)
+    assert not paper["converged"] and paper["final_error_t_m"] > 0.1, paper["reason"]
+    assert ours["converged"], ours["reason"]
+    assert ours["final_error_t_m"] < 2e-3 and ours["final_error_r_deg"] < 0.1
+
+
+def test_tilted_tasks_look_at_what_the_desired_view_sees():
+    from mivs.sweep import SweepConfig, grid_tasks
+    from mivs.tasks import TaskConfig, desired_pose, view_centre
+
+    w_T_cd = desired_pose(1.0, 30.0)
+    assert view_centre(w_T_cd) == pytest.approx((0.0, np.tan(np.radians(30.0))))
+    centre = [t for t in grid_tasks(SweepConfig(grid=3, rz=(0,), tilt=30.0)) if t["grid"] == [0.0, 0.0, 0.0]]
+    np.testing.assert_allclose(centre[0]["start"], 0.0, atol=1e-9)  # the grid centre is the desired pose
+    with pytest.raises(ValueError, match="tilt"):
+        TaskConfig(tilt=75.0).validate()
