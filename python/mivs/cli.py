@@ -145,6 +145,7 @@ def _add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", default="320x240", help="image size WxH (the paper: 320x240)")
     p.add_argument("--tilt", type=float, default=0.0,
                    help="desired view turned about its x axis (deg); the starts look at what it sees")
+    p.add_argument("--scene", choices=("plane", "drape"), default="plane", help="drape: MuJoCo renderer only")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
@@ -180,9 +181,10 @@ def _sweep(args) -> int:
     out_dir = _out_dir(args.out)
     cfg = SweepConfig(grid=args.grid, rz=rz, method=args.method, renderer=args.renderer,
                       texture=args.texture, max_iter=args.max_iter, stall_window=args.stall, tilt=args.tilt,
+                      scene=args.scene,
                       extra={"size": size} if size != (320, 240) else {})
     check_task(TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, max_iter=cfg.max_iter,
-                          tilt=cfg.tilt))
+                          tilt=cfg.tilt, scene=cfg.scene))
     total = len(grid_tasks(cfg))
     sys.stderr.write(f"mivs: sweep of {total} tasks ({args.method}, {args.renderer}, {args.workers} workers, "
                      f"{args.backend}) into {out_dir}/\n")

@@ -50,6 +50,7 @@ class SweepConfig:
     extent_z: float = 1.0
     debias: bool = False
     tilt: float = 0.0  # desired view turned about its x axis (deg); the starts look at what it sees
+    scene: str = "plane"  # or "drape" (MuJoCo renderer)
     extra: dict = field(default_factory=dict)  # further TaskConfig fields
 
 
@@ -60,7 +61,7 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
         raise ValueError(f"grid: expected >= 1 points per axis, got {cfg.grid}")
     xs = np.linspace(-cfg.extent_xy, cfg.extent_xy, n) if n > 1 else np.zeros(1)
     zs = np.linspace(-cfg.extent_z, cfg.extent_z, n) if n > 1 else np.zeros(1)
-    w_T_cd = desired_pose(DESIRED_DISTANCE, cfg.tilt)
+    w_T_cd = desired_pose(DESIRED_DISTANCE, cfg.tilt, cfg.scene)
     target = view_centre(w_T_cd)
     tasks = []
     for rz in cfg.rz:
@@ -68,7 +69,7 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
             for j, y in enumerate(xs):
                 for k, z in enumerate(zs):
                     tid = f"rz{int(rz)}_{i}_{j}_{k}"
-                    height = DESIRED_DISTANCE + z
+                    height = w_T_cd[2, 3] + z
                     if abs(x) < 1e-12 and abs(y) < 1e-12 and cfg.tilt == 0.0:
                         start = (0.0, 0.0, -z, 0.0, 0.0, float(rz))  # on the axis: no look-at needed
                     else:
@@ -86,6 +87,7 @@ def _task_config(cfg: SweepConfig, start) -> TaskConfig:
                **cfg.extra}
     return TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, start=tuple(start),
                       max_iter=cfg.max_iter, distance=DESIRED_DISTANCE, debias=cfg.debias, tilt=cfg.tilt,
+                      scene=cfg.scene,
                       tol_t=STRICT[0], tol_r=STRICT[1], **options)
 
 
