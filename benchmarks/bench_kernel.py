@@ -107,8 +107,10 @@ def main(argv=None):
     rows = [
         ("MI value (kernel)", median_ms(lambda: kernel.value(pimg), n)),
         ("MI + gradient (kernel, eq. 21 work)", median_ms(lambda: kernel.derivatives(pimg, kind="none"), n)),
-        ("MI + gradient + full Hessian (kernel)", median_ms(lambda: kernel.derivatives(pimg, kind="full"), max(n // 4, 5))),
-        ("MI + gradient + eq. (22) Hessian (kernel)", median_ms(lambda: kernel.derivatives(pimg, kind="approx"), max(n // 4, 5))),
+        ("MI + gradient + full Hessian (kernel)",
+         median_ms(lambda: kernel.derivatives(pimg, kind="full"), max(n // 4, 5))),
+        ("MI + gradient + eq. (22) Hessian (kernel)",
+         median_ms(lambda: kernel.derivatives(pimg, kind="approx"), max(n // 4, 5))),
         ("prefilter (OpenCV 5x5 Gaussian)", median_ms(lambda: mivs.prefilter(img), n)),
         ("MIServo.velocity, eq. (21), from the raw image", median_ms(lambda: servo.velocity(img), n)),
         ("MIServo construction (prefilter + H*)", median_ms(lambda: mivs.MIServo(ref, camera), max(n // 10, 5))),

@@ -33,7 +33,8 @@ def main(argv=None):
     ap.add_argument("--debias", action="store_true")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
-    print("| task | paper | method | converged | start (m, deg, visible) | final (mm, deg) | iterations | ms/iter render + kernel |")
+    print("| task | paper | method | converged | start (m, deg, visible) | final (mm, deg) | iterations "
+          "| ms/iter render + kernel |")
     print("|---|---|---|---|---|---|---|---|")
     rows = []
     for name in args.tasks:
@@ -49,7 +50,8 @@ def main(argv=None):
                 d.mkdir(parents=True, exist_ok=True)
                 write_summary(out, d)
             print(f"| {name} | {paper} | {method} | {'yes' if s['converged'] else 'no: ' + s['reason']} | "
-                  f"{s['initial_error_t_m']:.3f}, {s['initial_error_r_deg']:.1f}, {s['initial_visible_fraction']:.0%} | "
+                  f"{s['initial_error_t_m']:.3f}, {s['initial_error_r_deg']:.1f}, "
+                  f"{s['initial_visible_fraction']:.0%} | "
                   f"{s['final_error_t_m'] * 1e3:.3f}, {s['final_error_r_deg']:.3f} | {s['iterations']} | "
                   f"{s['ms_per_iteration_render']:.1f} + {s['ms_per_iteration_kernel']:.1f} |", flush=True)
     if args.out:

@@ -269,7 +269,7 @@ class MIServo:
             (a ValueError) With ``hessian="current"`` or ``"approx"``, when that
             Hessian is singular at this image (e.g. a textureless image).
         """
-        img = self._prepare(image)
+        img = self._prepare(image, reuse=False)  # a new image each call in a servo loop
         law = self.hessian_law
         kind = {"current": "full", "approx": "approx"}.get(law, "none")
         d = self._kernel.derivatives(img, kind=kind)
@@ -292,13 +292,13 @@ class MIServo:
     def _filter(self, image: np.ndarray) -> np.ndarray:
         return _prefilter(image, self.prefilter_sigma) if self.prefilter else image
 
-    def _prepare(self, image) -> np.ndarray:
+    def _prepare(self, image, reuse: bool = True) -> np.ndarray:
         """The checked, prefiltered image. A servo loop asks for the velocity and
         then the MI of the same image: the last image (compared by value, so an
         array changed in place is not mistaken for it), its prefiltered version
         and its MI are kept for that."""
         last = self._last
-        if last is not None:
+        if reuse and last is not None:
             arr = np.asarray(image)
             if arr.shape == last[0].shape and arr.dtype == last[0].dtype and np.array_equal(arr, last[0]):
                 return last[1]

@@ -263,7 +263,8 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
         if res.errors_t[-1] > stop.max_error_t:
             return finish("diverged")
         if stop.stalled(res.errors_t, res.errors_r):
-            return finish(f"stalled (error down by < {100 * stop.stall_progress:g} % in {stop.stall_window} iterations)")
+            return finish(f"stalled (error down by < {100 * stop.stall_progress:g} % "
+                          f"in {stop.stall_window} iterations)")
         if progress is not None:
             progress(res.iterations, res.errors_t[-1], res.errors_r[-1])
         still = still + 1 if (step_t < stop.rest_t and step_r < stop.rest_r) else 0

@@ -301,7 +301,8 @@ def format_table(rows) -> str:
             "path length m (paper) | integral m^2 (paper) | final error mm, deg | iterations | hull m^3 (radius m) |")
     lines = [head, "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['rz0_deg']:.0f} | {r['tasks']} | {r['convergence_pct']:.1f} ({r['paper_convergence_pct']}) | "
+        lines.append(f"| {r['rz0_deg']:.0f} | {r['tasks']} | "
+                     f"{r['convergence_pct']:.1f} ({r['paper_convergence_pct']}) | "
                      f"{r['convergence_loose_pct']:.1f} | {r['convergence_tenth_pct']:.1f} | "
                      f"{r['path_length_m']:.2f} ({r['paper_path_length_m']}) | "
                      f"{r['geodesic_integral_m2']:.3f} ({r['paper_geodesic_integral_m2']}) | "

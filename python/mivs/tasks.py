@@ -302,7 +302,8 @@ def _law(cfg: TaskConfig, reference, camera, depth_map=None):
         law = MIServo(reference, camera, depth=depth, bins=cfg.bins, gain=cfg.gain, debias=cfg.debias)
         return law, law.mutual_information, _mi_collapse(law, reference)
     if cfg.method in ("mi-c2f", "mi-c2f-adapt"):
-        law = CoarseToFineServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, sigmas=C2F_SIGMAS, dt=cfg.dt,
+        law = CoarseToFineServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, sigmas=C2F_SIGMAS,
+                                dt=cfg.dt,
                                 bins=cfg.bins, debias=cfg.debias)
         if cfg.method == "mi-c2f-adapt":
             law = AdaptiveGainServo(law)

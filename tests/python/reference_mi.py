@@ -135,7 +135,8 @@ def camera_image_model(image, camera, depth, border=1, mask=None, warp_hessian=N
     img = np.asarray(image, dtype=float)
     h, w = img.shape
     rows, cols = np.mgrid[border : h - border, border : w - border]
-    keep = np.ones(rows.shape, bool) if mask is None else np.asarray(mask, bool)[border : h - border, border : w - border]
+    inner = (slice(border, h - border), slice(border, w - border))
+    keep = np.ones(rows.shape, bool) if mask is None else np.asarray(mask, bool)[inner]
     r, c = rows[keep], cols[keep]
     du = 0.5 * (img[r, c + 1] - img[r, c - 1])
     dv = 0.5 * (img[r + 1, c] - img[r - 1, c])

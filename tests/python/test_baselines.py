@@ -23,7 +23,8 @@ def test_each_method_converges_on_an_easy_task(method):
 
 def test_sift_without_matches_stops_with_a_reason():
     cam = mivs.CameraIntrinsics.from_fovy(60, 320, 240)
-    ref = mivs.sim.PlanarScene(mivs.textures.load_texture("coffee"), 2.4, cam).render(mivs.sim.fronto_parallel_pose(1.0))
+    scene = mivs.sim.PlanarScene(mivs.textures.load_texture("coffee"), 2.4, cam)
+    ref = scene.render(mivs.sim.fronto_parallel_pose(1.0))
     law = SiftServo(ref, cam)
     with pytest.raises(TaskStopped, match=f"too few SIFT matches \\(0 < {MIN_MATCHES}\\)"):
         law.velocity(np.zeros_like(ref))

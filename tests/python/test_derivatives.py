@@ -108,7 +108,8 @@ def test_gradient_and_hessian_on_rendered_images(camera, desired_pose, offset):
         return scene.render(pose @ mivs.expm_twist(d))
 
     h = RENDER_STEP
-    fd_g = np.array([(servo.mutual_information(at(h * e)) - servo.mutual_information(at(-h * e))) / (2 * h) for e in np.eye(6)])
+    fd_g = np.array([(servo.mutual_information(at(h * e)) - servo.mutual_information(at(-h * e))) / (2 * h)
+                     for e in np.eye(6)])
     fd_h = np.array([(servo.gradient(at(h * e)) - servo.gradient(at(-h * e))) / (2 * h) for e in np.eye(6)]).T
     img = at(np.zeros(6))
     assert _rel(servo.gradient(img), fd_g) < RENDER_RTOL_GRADIENT

@@ -97,7 +97,8 @@ def _scene_xml(width_m, height_m, fovy, size, scene, perturb):
                   f'size="{hx} {hy} {DRAPE_RELIEF} 0.01"/>')
     lights = ""
     if scene == "drape":
-        lights += '<light name="sky" type="directional" dir="0.3 0.2 -1" diffuse="0.25 0.25 0.25" specular="0 0 0" castshadow="false"/>'
+        lights += ('<light name="sky" type="directional" dir="0.3 0.2 -1" diffuse="0.25 0.25 0.25" '
+                   'specular="0 0 0" castshadow="false"/>')
     if perturb == "lights":  # lamps on mocap bodies, moved by _place_perturbation
         for k in range(2):
             x0, y0 = _lamp_position(k, 0.0)

@@ -96,7 +96,7 @@ class PlanarScene:
         flags = self.interpolation | cv2.WARP_INVERSE_MAP
         img = cv2.warpPerspective(self._texture32, h, self.size, flags=flags,
                                   borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
-        img = np.clip(img.astype(np.float64), 0.0, 255.0)
+        img = np.clip(img, 0.0, 255.0, out=img).astype(np.float64)  # float32 rounding can pass 255
         if not with_mask:
             return img
         inside = cv2.warpPerspective(self._ones, h, self.size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
