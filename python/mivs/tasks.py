@@ -29,7 +29,8 @@ from .textures import MULTIMODAL, TEXTURES, load_image, load_texture
 __all__ = ["METHODS", "PAPER_TASKS", "RENDERERS", "TaskConfig", "TaskOutcome", "check_task", "parse_start", "run_task"]
 
 METHODS = ("mi", "ssd", "sift", "hybrid", "mi-c2f", "mi-depth", "mi-adapt", "mi-c2f-adapt")
-#: Prefilter widths (px) of the coarse-to-fine MI law "mi-c2f" (ours, not the paper's).
+#: Prefilter widths (px at 320x240) of the coarse-to-fine MI law "mi-c2f" (ours, not the
+#: paper's); they scale with the image width, the last level staying the paper's 1 px.
 C2F_SIGMAS = (8.0, 4.0, 2.0, 1.0)
 RENDERERS = ("mujoco", "planar")
 SCENES = ("plane", "drape")
@@ -291,6 +292,13 @@ def _mi_collapse(law, reference):
     return check
 
 
+def c2f_sigmas(width: int) -> tuple[float, ...]:
+    """C2F_SIGMAS for an image `width` pixels wide: the same widths relative to the image,
+    coarse levels under 1 px dropped, the paper's 1 px last."""
+    coarse = [s * width / 320.0 for s in C2F_SIGMAS[:-1]]
+    return (*[s for s in coarse if s > 1.0], 1.0)
+
+
 def _constant_depth(cfg: TaskConfig) -> float:
     """The constant Z of the laws: the depth of the surface at the image centre."""
     return cfg.distance / math.cos(math.radians(cfg.tilt))
@@ -302,7 +310,7 @@ def _law(cfg: TaskConfig, reference, camera, depth_map=None):
         law = MIServo(reference, camera, depth=depth, bins=cfg.bins, gain=cfg.gain, debias=cfg.debias)
         return law, law.mutual_information, _mi_collapse(law, reference)
     if cfg.method in ("mi-c2f", "mi-c2f-adapt"):
-        law = CoarseToFineServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, sigmas=C2F_SIGMAS,
+        law = CoarseToFineServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, sigmas=c2f_sigmas(cfg.size[0]),
                                 dt=cfg.dt,
                                 bins=cfg.bins, debias=cfg.debias)
         if cfg.method == "mi-c2f-adapt":

@@ -32,3 +32,12 @@ def test_unknown_schedule_is_refused():
     cam = mivs.CameraIntrinsics.from_fovy(60, 32, 24)
     with pytest.raises(ValueError, match="sigmas"):
         mivs.CoarseToFineServo(None, cam, sigmas=())
+
+
+def test_the_schedule_scales_with_the_image_width():
+    from mivs.tasks import c2f_sigmas
+
+    assert c2f_sigmas(320) == (8.0, 4.0, 2.0, 1.0)
+    assert c2f_sigmas(160) == (4.0, 2.0, 1.0)
+    assert c2f_sigmas(640) == (16.0, 8.0, 4.0, 1.0)
+    assert c2f_sigmas(40) == (1.0,)  # only the paper's level is left
