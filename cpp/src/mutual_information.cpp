@@ -174,9 +174,9 @@ class PairScores {
 /// intensities, contiguous), jacobian(run, c, k, out) (dI_k/dv of pixel k,
 /// the c-th of its run, raw units, into a plain array: Eigen temporaries in
 /// this loop cost store-forwarding stalls), add_second_order(run, c, k, w, J, c2, h)
-/// (h += w J^T J + c2 d2I_k/dv2, upper triangle, J = dIbar_k/dv), and
-/// row_gradient(run, scores, out), the gradient sum of a run from its scores
-/// (or false when the source has no row-wise shortcut).
+/// (h += w J^T J + c2 d2I_k/dv2, upper triangle, J = dIbar_k/dv), and, when
+/// kRowGradient is true, row_gradient(run, k0, scores, g): g += the run's sum of
+/// scores[c] dI/dv, for the gradient-only path.
 template <class Source>
 MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins, HessianKind kind,
                        bool with_gradient) {
@@ -197,22 +197,26 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   std::vector<Scalar> scores;
   // The gradient alone: scores in the Bernstein form, summed row by row.
   std::optional<PairScores> pair_scores;
-  if (!with_hessian && src.has_row_gradient() && n_bins <= kMaxPairBins) pair_scores.emplace(g, h);
+  if constexpr (Source::kRowGradient) {
+    if (!with_hessian && n_bins <= kMaxPairBins) pair_scores.emplace(g, h);
+  }
 
   Eigen::Index k0 = 0;
   for (const PixelRun& run : src.runs()) {
     const Scalar* values = src.values(run);
-    if (pair_scores) {
-      scores.resize(static_cast<std::size_t>(run.count));
-      const int* fb = &bins.first[k0];
-      const Weights4* ub = &bins.u[k0];
-      for (int c = 0; c < run.count; ++c) {
-        const BinPosition a = bin_position(values[c] * scale, n_bins);
-        scores[c] = (*pair_scores)(a.t, a.first, fb[c], ub[c]);
+    if constexpr (Source::kRowGradient) {
+      if (pair_scores) {
+        scores.resize(static_cast<std::size_t>(run.count));
+        const int* fb = &bins.first[k0];
+        const Weights4* ub = &bins.u[k0];
+        for (int c = 0; c < run.count; ++c) {
+          const BinPosition a = bin_position(values[c] * scale, n_bins);
+          scores[c] = (*pair_scores)(a.t, a.first, fb[c], ub[c]);
+        }
+        src.row_gradient(run, k0, scores.data(), grad);
+        k0 += run.count;
+        continue;
       }
-      src.row_gradient(run, k0, scores.data(), grad);
-      k0 += run.count;
-      continue;
     }
     for (int c = 0; c < run.count; ++c) {
       const Eigen::Index k = k0 + c;
@@ -278,11 +282,11 @@ struct ArraySource {
   const RowMatrixXd* K;
   std::vector<PixelRun> all;
 
+  static constexpr bool kRowGradient = false;
+
   Eigen::Index size() const { return a.size(); }
   const std::vector<PixelRun>& runs() const { return all; }
   const Scalar* values(const PixelRun& /*run*/) const { return a.data(); }
-  bool has_row_gradient() const { return false; }
-  void row_gradient(const PixelRun&, Eigen::Index, const Scalar*, Scalar*) const {}
   void jacobian(const PixelRun& /*run*/, int /*c*/, Eigen::Index k, Scalar* out) const {
     for (int d = 0; d < 6; ++d) out[d] = J(k, d);
   }
@@ -326,7 +330,7 @@ struct CameraSource {
   Scalar x_of(Scalar col) const { return (col - cam.u0) * inv_px; }
   Scalar y_of(Scalar row) const { return (row - cam.v0) * inv_py; }
 
-  bool has_row_gradient() const { return true; }
+  static constexpr bool kRowGradient = true;
 
   /// g += sum over the run of scores[c] dI/dv, in raw units.
   void row_gradient(const PixelRun& run, Eigen::Index k0, const Scalar* scores, Scalar* g) const {
