@@ -59,8 +59,9 @@ def _add_task_arguments(p: argparse.ArgumentParser, *, demo: bool) -> None:
 
     if not demo:
         p.add_argument("--method", choices=METHODS, default="mi",
-                       help="mi (the paper's eq. 21), ssd, sift, hybrid, mi-c2f (coarse-to-fine, ours) "
-                            "or mi-depth (per-pixel depth at the desired pose, ours)")
+                       help="mi (the paper's eq. 21), ssd, sift, hybrid; ours: mi-c2f (coarse-to-fine), "
+                            "mi-depth (per-pixel depth at the desired pose), mi-adapt (adaptive gain), "
+                            "mi-c2f-adapt")
         p.add_argument("--texture", default="coffee",
                        help="image file, or a shipped texture: camera, coffee, astronaut (default coffee)")
         p.add_argument("--start", default=None,

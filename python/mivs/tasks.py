@@ -310,9 +310,8 @@ def _law(cfg: TaskConfig, reference, camera, depth_map=None):
         law = MIServo(reference, camera, depth=depth, bins=cfg.bins, gain=cfg.gain, debias=cfg.debias)
         return law, law.mutual_information, _mi_collapse(law, reference)
     if cfg.method in ("mi-c2f", "mi-c2f-adapt"):
-        law = CoarseToFineServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, sigmas=c2f_sigmas(cfg.size[0]),
-                                dt=cfg.dt,
-                                bins=cfg.bins, debias=cfg.debias)
+        law = CoarseToFineServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain,
+                                sigmas=c2f_sigmas(cfg.size[0]), dt=cfg.dt, bins=cfg.bins, debias=cfg.debias)
         if cfg.method == "mi-c2f-adapt":
             law = AdaptiveGainServo(law)
         return law, law.mutual_information, _mi_collapse(law, reference)
