@@ -10,7 +10,7 @@ from .camera import CameraIntrinsics
 from .mi import MIServo
 from .servo import TaskStopped
 
-__all__ = ["HybridServo", "SiftServo"]
+__all__ = ["HybridServo", "SiftServo", "simulated_views"]
 
 #: Lowe's ratio test threshold.
 RATIO = 0.75
@@ -31,6 +31,51 @@ def _interaction(x: np.ndarray, y: np.ndarray, depth: float) -> np.ndarray:
     return np.stack([lx, ly], axis=1).reshape(-1, 6)
 
 
+#: Tilts of the affine-simulated reference views (ASIFT [Morel & Yu 2009]) of ``mi-hybrid``:
+#: views as seen 45, 60 and 69 degrees off the normal, besides the reference itself.
+SIMULATED_TILTS = (2**0.5, 2.0, 2 * 2**0.5)
+#: SIFT contrast threshold of ``mi-hybrid`` (OpenCV's default 0.04 is the paper's ``sift``):
+#: oblique views are low in contrast.
+SIMULATED_CONTRAST = 0.02
+
+
+def simulated_views(image: np.ndarray, sift, tilts=()) -> list[tuple[np.ndarray, np.ndarray]]:
+    """SIFT keypoints of ``image`` and of its affine-simulated views, in ``image``'s pixels.
+
+    For each tilt t the image is turned by phi in [0, 180) deg (steps of 72 / t deg),
+    blurred along y with sigma 0.8 sqrt(t^2 - 1) (anti-aliasing, as in ASIFT) and
+    squeezed by 1 / t along y: what a camera sees from arccos(1 / t) off the normal.
+    Returns one (points (n, 2), descriptors (n, 128)) pair per view that has keypoints.
+    """
+    img = image.astype(np.uint8)
+    h, w = img.shape
+    views = []
+    kp, des = sift.detectAndCompute(img, None)
+    if des is not None:
+        views.append((np.array([k.pt for k in kp]).reshape(-1, 2), des))
+    for t in tilts:
+        for phi in np.arange(0.0, 180.0, 72.0 / t):
+            c, s = np.cos(np.radians(phi)), np.sin(np.radians(phi))
+            rot = np.array([[c, -s], [s, c]])
+            corners = np.array([[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1]], float) @ rot.T
+            off = -corners.min(axis=0)
+            size = tuple(int(v) for v in np.ceil(corners.max(axis=0) + off) + 1)
+            to_rot = np.hstack([rot, off[:, None]])
+            turned = cv2.warpAffine(img, to_rot, size, flags=cv2.INTER_LINEAR)
+            valid = cv2.warpAffine(np.full_like(img, 255), to_rot, size, flags=cv2.INTER_NEAREST)
+            turned = cv2.GaussianBlur(turned, (0, 0), sigmaX=0.01, sigmaY=0.8 * np.sqrt(t * t - 1.0))
+            squeeze = np.array([[1.0, 0.0, 0.0], [0.0, 1.0 / t, 0.0]])
+            small = (size[0], int(np.ceil(size[1] / t)))
+            view = cv2.warpAffine(turned, squeeze, small, flags=cv2.INTER_LINEAR)
+            valid = cv2.erode(cv2.warpAffine(valid, squeeze, small, flags=cv2.INTER_NEAREST), np.ones((5, 5), np.uint8))
+            kp, des = sift.detectAndCompute(view, valid)
+            if des is None:
+                continue
+            pts = np.array([k.pt for k in kp]).reshape(-1, 2) * [1.0, t]  # undo the squeeze
+            views.append(((pts - off) @ rot, des))  # undo the turn: rot^-1 = rot^T
+    return views
+
+
 class SiftServo:
     """Classical IBVS on SIFT matches: v = -gain L^+ (s - s*).
 
@@ -40,23 +85,33 @@ class SiftServo:
     their interaction matrices at the constant depth ``depth``, evaluated at the
     current points.
 
+    ``tilts`` adds affine-simulated views of the reference (``simulated_views``,
+    ASIFT-style) so that oblique current views still match: each current keypoint
+    is matched in every view (ratio test within the view) and keeps its nearest
+    match over all views. ``contrast`` is SIFT's contrast threshold.
+
     Raises (from ``velocity``)
     ------
     TaskStopped
         When fewer than MIN_MATCHES inliers remain (the loop records the reason).
     """
 
-    def __init__(self, reference, camera: CameraIntrinsics, depth: float = 1.0, gain: float = 1.0) -> None:
+    def __init__(self, reference, camera: CameraIntrinsics, depth: float = 1.0, gain: float = 1.0,
+                 tilts=(), contrast: float = 0.04) -> None:
         ref = as_image(reference, "reference")
         self.camera = as_camera(camera)
         self.depth = as_positive(depth, "depth")
         self.gain = as_positive(gain, "gain")
+        self.tilts = tuple(float(t) for t in tilts)
+        if any(not np.isfinite(t) or t <= 1.0 for t in self.tilts):
+            raise ValueError(f"tilts: expected values > 1, got {tilts}")
         self.reference = ref
-        self._sift = cv2.SIFT_create()
+        self._sift = cv2.SIFT_create(contrastThreshold=as_positive(contrast, "contrast"))
         self._matcher = cv2.BFMatcher(cv2.NORM_L2)
-        self._kp_ref, self._des_ref = self._sift.detectAndCompute(ref.astype(np.uint8), None)
-        if self._des_ref is None or len(self._kp_ref) < MIN_MATCHES:
-            raise ValueError(f"reference: too little texture, {len(self._kp_ref)} SIFT keypoints "
+        self._views = simulated_views(ref, self._sift, self.tilts)
+        n_ref = len(self._views[0][0]) if self._views else 0
+        if n_ref < MIN_MATCHES:
+            raise ValueError(f"reference: too little texture, {n_ref} SIFT keypoints "
                              f"(at least {MIN_MATCHES} needed)")
         self.last_matches = 0
         self.last_error_px = float("nan")
@@ -68,12 +123,20 @@ class SiftServo:
         kp, des = self._sift.detectAndCompute(img.astype(np.uint8), None)
         if des is None or len(kp) < 2:
             return np.zeros((0, 2)), np.zeros((0, 2))
-        pairs = self._matcher.knnMatch(des, self._des_ref, k=2)
-        good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < RATIO * p[1].distance]
-        if len(good) < 4:
+        best = {}  # current keypoint -> (distance, desired point), nearest over the views
+        for points, ref_des in self._views:
+            if len(points) < 2:
+                continue
+            for pair in self._matcher.knnMatch(des, ref_des, k=2):
+                if len(pair) == 2 and pair[0].distance < RATIO * pair[1].distance:
+                    m = pair[0]
+                    if m.queryIdx not in best or m.distance < best[m.queryIdx][0]:
+                        best[m.queryIdx] = (m.distance, points[m.trainIdx])
+        if len(best) < 4:
             return np.zeros((0, 2)), np.zeros((0, 2))
-        cur = np.array([kp[m.queryIdx].pt for m in good])
-        des_pts = np.array([self._kp_ref[m.trainIdx].pt for m in good])
+        query = sorted(best)
+        cur = np.array([kp[i].pt for i in query])
+        des_pts = np.array([best[i][1] for i in query])
         cv2.setRNGSeed(RANSAC_SEED)
         _, inliers = cv2.findHomography(cur, des_pts, cv2.RANSAC, RANSAC_PX)
         if inliers is None:
@@ -102,24 +165,39 @@ class SiftServo:
 class HybridServo:
     """SIFT IBVS until the mean feature error is below ``switch_px``, then MI (eq. 21).
 
-    The switch is decided from the images only; ``switch_iteration`` records it.
+    The switch is decided from the images only; ``switch_iteration`` records it and
+    ``switch_reason`` why. With ``fallback=True`` (method ``mi-hybrid``, ours) SIFT is only
+    an initialiser: when it finds too few matches (at the start, or once the view has moved
+    away) the law goes on with MI from where the camera is instead of stopping the task;
+    ``tilts`` and ``contrast`` go to SiftServo (``mi-hybrid`` uses SIMULATED_TILTS and
+    SIMULATED_CONTRAST).
     """
 
     def __init__(self, reference, camera: CameraIntrinsics, depth: float = 1.0, gain: float = 1.0,
-                 switch_px: float = 2.0, **mi_options) -> None:
-        self.sift = SiftServo(reference, camera, depth=depth, gain=gain)
+                 switch_px: float = 2.0, fallback: bool = False, tilts=(), contrast: float = 0.04,
+                 **mi_options) -> None:
+        self.sift = SiftServo(reference, camera, depth=depth, gain=gain, tilts=tilts, contrast=contrast)
         self.mi = MIServo(reference, camera, depth=depth, gain=gain, **mi_options)
         self.switch_px = as_positive(switch_px, "switch_px")
+        self.fallback = bool(fallback)
         self.iteration = 0
         self.switch_iteration = None
+        self.switch_reason = None
 
     def velocity(self, image) -> np.ndarray:
         self.iteration += 1
         if self.switch_iteration is None:
-            v = self.sift.velocity(image)
+            try:
+                v = self.sift.velocity(image)
+            except TaskStopped as lost:
+                if not self.fallback:
+                    raise
+                self.switch_iteration, self.switch_reason = self.iteration, str(lost)
+                return self.mi.velocity(image)
             if self.sift.last_error_px >= self.switch_px:
                 return v
             self.switch_iteration = self.iteration
+            self.switch_reason = f"mean SIFT error {self.sift.last_error_px:.2f} px < {self.switch_px:g} px"
         return self.mi.velocity(image)
 
     def cost(self, image) -> float:

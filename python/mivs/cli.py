@@ -61,7 +61,7 @@ def _add_task_arguments(p: argparse.ArgumentParser, *, demo: bool) -> None:
         p.add_argument("--method", choices=METHODS, default="mi",
                        help="mi (the paper's eq. 21), ssd, sift, hybrid; ours: mi-c2f (coarse-to-fine), "
                             "mi-depth (per-pixel depth at the desired pose), mi-adapt (adaptive gain), "
-                            "mi-c2f-adapt")
+                            "mi-c2f-adapt, mi-hybrid (SIFT with simulated oblique views, then MI)")
         p.add_argument("--texture", default="coffee",
                        help="image file, or a shipped texture: camera, coffee, astronaut (default coffee)")
         p.add_argument("--start", default=None,

@@ -107,7 +107,8 @@ def run_one(cfg: SweepConfig, task: dict) -> dict:
     # timings vary from run to run; everything else is identical whatever the workers and backend
     timing = {"task_s": time.perf_counter() - t0, "render_ms": s["ms_per_iteration_render"],
               "law_ms": s["ms_per_iteration_kernel"]}
-    return {**record, **{k: s[k] for k in keys}, "timing": timing}
+    events = {"events": s["events"]} if s["events"] else {}  # e.g. when a hybrid law switched, and why
+    return {**record, **{k: s[k] for k in keys}, **events, "timing": timing}
 
 
 def timing_summary(results) -> dict:

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from ._validate import as_bins, as_choice, as_positive
-from .baselines import HybridServo, SiftServo
+from .baselines import SIMULATED_CONTRAST, SIMULATED_TILTS, HybridServo, SiftServo
 from .camera import CameraIntrinsics
 from .geometry import expm_twist, pose_error, pose_from_offset
 from .mi import AdaptiveGainServo, CoarseToFineServo, MIServo
@@ -28,7 +28,7 @@ from .textures import MULTIMODAL, TEXTURES, load_image, load_texture
 
 __all__ = ["METHODS", "PAPER_TASKS", "RENDERERS", "TaskConfig", "TaskOutcome", "check_task", "parse_start", "run_task"]
 
-METHODS = ("mi", "ssd", "sift", "hybrid", "mi-c2f", "mi-depth", "mi-adapt", "mi-c2f-adapt")
+METHODS = ("mi", "ssd", "sift", "hybrid", "mi-c2f", "mi-depth", "mi-adapt", "mi-c2f-adapt", "mi-hybrid")
 #: Prefilter widths (px at 320x240) of the coarse-to-fine MI law "mi-c2f" (ours, not the
 #: paper's); they scale with the image width, the last level staying the paper's 1 px.
 C2F_SIGMAS = (8.0, 4.0, 2.0, 1.0)
@@ -325,8 +325,17 @@ def _law(cfg: TaskConfig, reference, camera, depth_map=None):
     if cfg.method == "sift":
         law = SiftServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain)
         return law, law.cost, None
-    law = HybridServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, bins=cfg.bins, debias=cfg.debias)
-    return law, law.cost, None
+    law = HybridServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, bins=cfg.bins, debias=cfg.debias,
+                      **({"fallback": True, "tilts": SIMULATED_TILTS, "contrast": SIMULATED_CONTRAST}
+                         if cfg.method == "mi-hybrid" else {}))
+    if cfg.method == "hybrid":
+        return law, law.cost, None
+    collapse = _mi_collapse(law.mi, reference)
+
+    def check(image, v, mi):  # MI's own failure rule, once MI drives the camera
+        return None if law.switch_iteration is None else collapse(image, v, mi)
+
+    return law, law.cost, check
 
 
 def _filled(depth: np.ndarray) -> np.ndarray:
@@ -390,6 +399,7 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
                          check=check, progress=progress, safety=safety)
         if getattr(law, "switch_iteration", None) is not None:
             res.events["switch_iteration"] = law.switch_iteration
+            res.events["switch_reason"] = law.switch_reason
         if getattr(law, "switch_iterations", None):
             res.events["switch_iterations"] = list(law.switch_iterations)
         final = sim.render(res.poses[-1])
