@@ -1,6 +1,11 @@
 #include "mivs/mutual_information.hpp"
 
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
+
 #include <cmath>
+#include <cstdint>
 #include <optional>
 #include <stdexcept>
 
@@ -39,6 +44,32 @@ using ConstArray4 = Eigen::Map<const Weights4, Eigen::Unaligned>;
 /// larger ones bin every pixel directly.
 constexpr int kMaxPairBins = 32;
 
+constexpr int kChunk = 64;  ///< pixels per chunk of the SIMD passes (a multiple of 8)
+
+/// out[4 c .. 4 c + 3] = bernstein3(t[c]) for c < m (m <= kChunk; out holds 4 kChunk):
+/// the reference's Bernstein weights, formed as the passes go from 8 bytes per
+/// pixel rather than read as 32 (which would not stay in cache).
+inline void bernstein3_interleaved(const Scalar* t, int m, Scalar* out) {
+  int c = 0;
+#if defined(__AVX2__)
+  const __m256d one = _mm256_set1_pd(1.0);
+  for (; c + 4 <= m; c += 4) {
+    const __m256d tv = _mm256_loadu_pd(t + c), sv = _mm256_sub_pd(one, tv);
+    const __m256d s2 = _mm256_mul_pd(sv, sv), t2 = _mm256_mul_pd(tv, tv);
+    const __m256d v0 = _mm256_mul_pd(s2, sv), v1 = _mm256_mul_pd(s2, tv);
+    const __m256d v2 = _mm256_mul_pd(sv, t2), v3 = _mm256_mul_pd(t2, tv);
+    // 4x4 transpose: pixel c + i gets (v0, v1, v2, v3)[i]
+    const __m256d a = _mm256_unpacklo_pd(v0, v1), b = _mm256_unpackhi_pd(v0, v1);
+    const __m256d d = _mm256_unpacklo_pd(v2, v3), e = _mm256_unpackhi_pd(v2, v3);
+    _mm256_store_pd(out + 4 * c, _mm256_permute2f128_pd(a, d, 0x20));
+    _mm256_store_pd(out + 4 * c + 4, _mm256_permute2f128_pd(b, e, 0x20));
+    _mm256_store_pd(out + 4 * c + 8, _mm256_permute2f128_pd(a, d, 0x31));
+    _mm256_store_pd(out + 4 * c + 12, _mm256_permute2f128_pd(b, e, 0x31));
+  }
+#endif
+  for (; c < m; ++c) Eigen::Map<Weights4>(out + 4 * c) = bernstein3(t[c]);
+}
+
 /// Pass 1, the joint histogram of eq. (13).
 ///
 /// Pixel k touches the 4x4 bins from (fa, fb) = (first bin of Ibar_k, of
@@ -53,31 +84,50 @@ constexpr int kMaxPairBins = 32;
 /// input only.
 class HistogramPass {
  public:
-  static constexpr int kCopies = 2;
+  static constexpr int kCopies = 4;
 
   explicit HistogramPass(int n_bins)
       : hist_(n_bins),
         pairs_(n_bins <= kMaxPairBins),
         size_(pairs_ ? static_cast<std::size_t>(16 * n_bins * n_bins) : hist_.joint.size()),
-        partial_(size_ * kCopies, 0.0),
+        copy_stride_(size_ + kPad),
+        storage_(copy_stride_ * kCopies + kAlign, 0.0),
+        partial_(aligned(storage_.data())),
         scale_(n_bins / kMaxIntensity) {}
+  HistogramPass(const HistogramPass&) = delete;  // partial_ points into storage_
+  HistogramPass& operator=(const HistogramPass&) = delete;
 
   /// Adds the pixels values[0 .. count) against the reference bins from `k0` on.
   void add(const Scalar* values, int count, const ReferenceBins& bins, Eigen::Index k0) {
-    const int* fb = &bins.first[k0];
-    const Weights4* w = pairs_ ? &bins.u[k0] : &bins.w[k0];
-    Scalar* base = partial_.data();
-    int c = 0;
-    for (; c + kCopies <= count; c += kCopies) {
-      for (int q = 0; q < kCopies; ++q) add_pixel(base + q * size_, values[c + q], fb[c + q], w[c + q]);
+    if (!pairs_) {
+      for (int c = 0; c < count; ++c) add_direct(values[c], bins.first[k0 + c], bins.t[k0 + c]);
+      return;
     }
-    for (int q = 0; c < count; ++c, ++q) add_pixel(base + q * size_, values[c], fb[c], w[c]);
+    const int nb = hist_.n_bins, copy_stride = static_cast<int>(copy_stride_);
+    const Scalar top = nb, scale = scale_;
+    for (int c0 = 0; c0 < count; c0 += kChunk) {
+      const int m = std::min(kChunk, count - c0);
+      // bin positions and bernstein3 of a chunk of current pixels, SIMD across pixels
+      for (int c = 0; c < m; ++c) {
+        const Scalar ibar = std::min(std::max(values[c0 + c] * scale, Scalar{0}), top);
+        const int b = std::min(static_cast<int>(ibar), nb - 1);  // bin_position, inlined
+        const Scalar t = ibar - b, s = 1.0 - t;
+        pair_[c] = 16 * (b * nb + bins.first[k0 + c0 + c]) + (c % kCopies) * copy_stride;
+        u0_[c] = s * s * s;
+        u1_[c] = s * s * t;
+        u2_[c] = s * t * t;
+        u3_[c] = t * t * t;
+      }
+      bernstein3_interleaved(&bins.t[k0 + c0], m, w_);
+      // the moments u u*^T of pair (fa, fb); pixel c into partial sum c mod kCopies
+      add_moments(m);
+    }
   }
 
   /// The normalised histogram of the `count` pixels added.
   JointHistogram finish(Eigen::Index count) {
     for (int q = 1; q < kCopies; ++q) {
-      for (std::size_t b = 0; b < size_; ++b) partial_[b] += partial_[q * size_ + b];
+      for (std::size_t b = 0; b < size_; ++b) partial_[b] += partial_[q * copy_stride_ + b];
     }
     if (pairs_) {
       const Eigen::Matrix<Scalar, 4, 4>& a = parzen_from_bernstein3();
@@ -96,26 +146,59 @@ class HistogramPass {
   }
 
  private:
-  /// w: the reference pixel's bernstein3 (pairs) or Parzen weights (direct).
-  void add_pixel(Scalar* sums, Scalar value, int fb, const Weights4& w) const {
-    const BinPosition a = bin_position(value * scale_, hist_.n_bins);
-    if (pairs_) {
-      const Weights4 u = bernstein3(a.t);
-      Scalar* m = sums + 16 * (a.first * hist_.n_bins + fb);
-      for (int i = 0; i < 4; ++i) Eigen::Map<Weights4>(m + 4 * i) += u[i] * w;
-      return;
+  /// sums[pair_[c] ...] += bernstein3(current) bernstein3(reference)^T (16 values, row-major) for
+  /// the chunk's m pixels; w_: the reference pixels' bernstein3.
+  void add_moments(int m) {
+    Scalar* base = partial_;
+#if defined(__AVX512F__)
+    for (int c = 0; c < m; ++c) {
+      Scalar* sums = base + pair_[c];
+      const __m512d w = _mm512_broadcast_f64x4(_mm256_load_pd(&w_[4 * c]));  // (w, w)
+      const __m512d a = _mm512_insertf64x4(_mm512_set1_pd(u0_[c]), _mm256_set1_pd(u1_[c]), 1);
+      const __m512d b = _mm512_insertf64x4(_mm512_set1_pd(u2_[c]), _mm256_set1_pd(u3_[c]), 1);
+      _mm512_storeu_pd(sums, _mm512_fmadd_pd(a, w, _mm512_loadu_pd(sums)));
+      _mm512_storeu_pd(sums + 8, _mm512_fmadd_pd(b, w, _mm512_loadu_pd(sums + 8)));
     }
+#else
+    for (int c = 0; c < m; ++c) {
+      Scalar* sums = base + pair_[c];
+      const Weights4 w = Eigen::Map<const Weights4>(&w_[4 * c]);
+      Eigen::Map<Weights4>(sums) += u0_[c] * w;
+      Eigen::Map<Weights4>(sums + 4) += u1_[c] * w;
+      Eigen::Map<Weights4>(sums + 8) += u2_[c] * w;
+      Eigen::Map<Weights4>(sums + 12) += u3_[c] * w;
+    }
+#endif
+  }
+
+  /// The direct binning, for more than kMaxPairBins bins.
+  void add_direct(Scalar value, int fb, Scalar tb) {
+    const BinPosition a = bin_position(value * scale_, hist_.n_bins);
     const int stride = hist_.stride;  // a local: the stores below could alias the member
-    const Weights4 wa = parzen_weights(a.t);
-    Scalar* row = sums + a.first * stride + fb;
+    const Weights4 wa = parzen_weights(a.t), w = parzen_weights(tb);
+    Scalar* row = partial_ + a.first * stride + fb;
     for (int m = 0; m < 4; ++m, row += stride) Eigen::Map<Weights4, Eigen::Unaligned>(row) += wa[m] * w;
   }
 
   JointHistogram hist_;
   bool pairs_;
   std::size_t size_;
-  std::vector<Scalar> partial_;
+  /// Copies lie size_ + kPad apart: a multiple of 4 KiB would make the loads of one
+  /// copy wait for the stores of the previous pixel's copy (4K aliasing).
+  static constexpr std::size_t kPad = 16;
+  std::size_t copy_stride_;
+  /// 64-byte aligned partial sums: a pair's 16 moments are two whole cache lines
+  /// (a line-split read-modify-write costs twice the time and defeats store forwarding).
+  static constexpr std::size_t kAlign = 64 / sizeof(Scalar);
+  static Scalar* aligned(Scalar* p) {
+    const auto a = reinterpret_cast<std::uintptr_t>(p);
+    return p + ((64 - a % 64) % 64) / sizeof(Scalar);
+  }
+  std::vector<Scalar> storage_;
+  Scalar* partial_;
   Scalar scale_;
+  alignas(64) int pair_[kChunk];
+  alignas(64) Scalar u0_[kChunk], u1_[kChunk], u2_[kChunk], u3_[kChunk], w_[4 * kChunk];
 };
 
 /// The joint histogram of a source's pixels against the reference's bins.
@@ -157,16 +240,40 @@ class PairScores {
     }
   }
 
-  Scalar operator()(Scalar t, int fa, int fb, const Weights4& ub) const {
-    const Scalar* q = &q_[16 * (fa * n_bins_ + fb)];
-    const Scalar s = 1.0 - t;
-    const Weights4 r = (s * s) * ConstArray4(q) + (s * t) * ConstArray4(q + 4) + (t * t) * ConstArray4(q + 8);
-    return (r * ub).sum();
+  /// scores[c] for the pixels values[0 .. count) against the reference bins fb, ub.
+  void run(const Scalar* values, const int* fb, const Scalar* tb, int count, Scalar* scores) {
+    const int nb = n_bins_;
+    const Scalar top = nb, scale = nb / kMaxIntensity;
+    for (int c0 = 0; c0 < count; c0 += kChunk) {
+      const int m = std::min(kChunk, count - c0);
+      for (int c = 0; c < m; ++c) {  // bin positions and bernstein2, SIMD across pixels
+        const Scalar ibar = std::min(std::max(values[c0 + c] * scale, Scalar{0}), top);
+        const int b = std::min(static_cast<int>(ibar), nb - 1);  // bin_position, inlined
+        const Scalar t = ibar - b, s = 1.0 - t;
+        pair_[c] = 16 * (b * nb + fb[c0 + c]);
+        b0_[c] = s * s;
+        b1_[c] = s * t;
+        b2_[c] = t * t;
+      }
+      bernstein3_interleaved(tb + c0, m, ub_);
+      for (int c = 0; c < m; ++c) {  // r = Q^T bernstein2, times u*: 4 terms of the score
+        const Scalar* q = &q_[pair_[c]];
+        const Weights4 r = b0_[c] * ConstArray4(q) + b1_[c] * ConstArray4(q + 4) + b2_[c] * ConstArray4(q + 8);
+        Eigen::Map<Weights4> terms(&terms_[4 * c]);
+        terms = r * Eigen::Map<const Weights4>(&ub_[4 * c]);
+      }
+      for (int c = 0; c < m; ++c) {  // their sums, in a fixed order
+        const Scalar* t = &terms_[4 * c];
+        scores[c0 + c] = (t[0] + t[1]) + (t[2] + t[3]);
+      }
+    }
   }
 
  private:
   int n_bins_;
   std::vector<Scalar> q_;
+  alignas(64) int pair_[kChunk];
+  alignas(64) Scalar b0_[kChunk], b1_[kChunk], b2_[kChunk], ub_[4 * kChunk], terms_[4 * kChunk];
 };
 
 /// The chain rule shared by every image model. `Source` provides size(),
@@ -207,12 +314,7 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
     if constexpr (Source::kRowGradient) {
       if (pair_scores) {
         scores.resize(static_cast<std::size_t>(run.count));
-        const int* fb = &bins.first[k0];
-        const Weights4* ub = &bins.u[k0];
-        for (int c = 0; c < run.count; ++c) {
-          const BinPosition a = bin_position(values[c] * scale, n_bins);
-          scores[c] = (*pair_scores)(a.t, a.first, fb[c], ub[c]);
-        }
+        pair_scores->run(values, &bins.first[k0], &bins.t[k0], run.count, scores.data());
         src.row_gradient(run, k0, scores.data(), grad);
         k0 += run.count;
         continue;
@@ -222,7 +324,7 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
       const Eigen::Index k = k0 + c;
       const BinPosition a = bin_position(values[c] * scale, n_bins);
       const Weights4 dwa = parzen_weights_d1(a.t);
-      const Weights4& wb = bins.w[k];
+      const Weights4 wb = parzen_weights(bins.t[k]);
       const int fb = bins.first[k];
       const Scalar s = pixel_score(g.data(), h.stride, h.bin_index(a.first, fb), dwa, wb);
       Scalar J[6];

@@ -42,6 +42,43 @@ inline void image_jacobian(Scalar ix, Scalar iy, Scalar x, Scalar y, Scalar inv_
   J[5] = iy * x - ix * y;
 }
 
+namespace detail {
+
+/// The moments of add_row_jacobian_sum, kLanes partial sums each (SIMD across
+/// pixels), added lane by lane in a fixed order: the result depends on the input only.
+template <bool kDepthMap>
+inline void row_moments(const Scalar* p, Eigen::Index stride, int count, const Scalar* a, Scalar x0, Scalar inv_px,
+                        const Scalar* inv_depth, Scalar* out) {
+  constexpr int kLanes = 8, kSums = kDepthMap ? 8 : 5;
+  Scalar acc[kSums][kLanes] = {};
+  auto add = [&](int c, int l) {
+    const Scalar ac = a[c] * (p[c + 1] - p[c - 1]);  // 2 a Ix / px
+    const Scalar bc = a[c] * (p[c + stride] - p[c - stride]);
+    const Scalar x = x0 + c * inv_px;
+    acc[0][l] += ac;
+    acc[1][l] += bc;
+    acc[2][l] += ac * x;
+    acc[3][l] += bc * x;
+    acc[4][l] += ac * x * x;
+    if constexpr (kDepthMap) {
+      acc[5][l] += ac * inv_depth[c];
+      acc[6][l] += bc * inv_depth[c];
+      acc[7][l] += ac * x * inv_depth[c];
+    }
+  };
+  int c = 0;
+  for (; c + kLanes <= count; c += kLanes) {
+    for (int l = 0; l < kLanes; ++l) add(c + l, l);
+  }
+  for (int l = 0; c < count; ++c, ++l) add(c, l);
+  for (int j = 0; j < kSums; ++j) {
+    const Scalar* v = acc[j];
+    out[j] = ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7]));
+  }
+}
+
+}  // namespace detail
+
 /// Adds to g[6] the sum over one run of pixels of a_k J_I_v,k, the image
 /// Jacobian of `image` (row-major, `stride` values per row) at the pixels
 /// (row, col + c), c < count, for a plane at constant depth 1/inv_z, or at the
@@ -58,22 +95,13 @@ inline void add_row_jacobian_sum(const Scalar* image, Eigen::Index stride, int r
   const Scalar* p = image + row * stride + col;
   const Scalar inv_px = 1.0 / cam.px;
   const Scalar x0 = (col - cam.u0) * inv_px, y = (row - cam.v0) / cam.py;
-  Scalar sa = 0.0, sb = 0.0, sax = 0.0, sbx = 0.0, saxx = 0.0, saz = 0.0, sbz = 0.0, saxz = 0.0;
-  for (int c = 0; c < count; ++c) {
-    const Scalar ac = a[c] * (p[c + 1] - p[c - 1]);  // 2 a Ix / px
-    const Scalar bc = a[c] * (p[c + stride] - p[c - stride]);
-    const Scalar x = x0 + c * inv_px;
-    sa += ac;
-    sb += bc;
-    sax += ac * x;
-    sbx += bc * x;
-    saxx += ac * x * x;
-    if (inv_depth != nullptr) {
-      saz += ac * inv_depth[c];
-      sbz += bc * inv_depth[c];
-      saxz += ac * x * inv_depth[c];
-    }
+  Scalar m[8] = {};
+  if (inv_depth != nullptr) {
+    detail::row_moments<true>(p, stride, count, a, x0, inv_px, inv_depth, m);
+  } else {
+    detail::row_moments<false>(p, stride, count, a, x0, inv_px, nullptr, m);
   }
+  Scalar sa = m[0], sb = m[1], sax = m[2], sbx = m[3], saxx = m[4], saz = m[5], sbz = m[6], saxz = m[7];
   const Scalar fx = 0.5 * cam.px, fy = 0.5 * cam.py;
   sa *= fx, sax *= fx, saxx *= fx, saz *= fx, saxz *= fx;
   sb *= fy, sbx *= fy, sbz *= fy;

@@ -32,23 +32,24 @@
 
 namespace mivs {
 
-/// The reference's bins, computed once: for pixel k, the first touched bin,
-/// the four Parzen weights phi_j(Ibar*_k) and their Bernstein basis.
+/// The reference's bins, computed once: for pixel k, the first touched bin and
+/// where in it Ibar*_k falls.
 struct ReferenceBins {
   ReferenceBins() = default;
   template <class ValueAt>
-  ReferenceBins(Eigen::Index n, ValueAt value_at, int n_bins) : first(n), w(n), u(n) {
+  ReferenceBins(Eigen::Index n, ValueAt value_at, int n_bins) : first(n), t(n) {
     const Scalar scale = n_bins / kMaxIntensity;
     for (Eigen::Index k = 0; k < n; ++k) {
       const BinPosition b = bin_position(value_at(k) * scale, n_bins);
       first[k] = b.first;
-      w[k] = parzen_weights(b.t);
-      u[k] = bernstein3(b.t);
+      t[k] = b.t;
     }
   }
   std::vector<int> first;
-  std::vector<Weights4> w;  ///< phi_j(Ibar*_k), the 4 touched bins
-  std::vector<Weights4> u;  ///< bernstein3(t*_k): w = parzen_from_bernstein3() u
+  /// Ibar*_k - first. The passes form the weights phi_j(Ibar*_k) =
+  /// parzen_weights(t), or their Bernstein basis, as they go: 12 bytes per pixel
+  /// stay in cache where the weights (32 or 64) would not.
+  std::vector<Scalar> t;
 };
 
 /// Which Hessian to compute alongside the gradient.
