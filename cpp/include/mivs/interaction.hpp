@@ -51,7 +51,7 @@ inline void row_moments(const Scalar* p, Eigen::Index stride, int count, const S
                         const Scalar* inv_depth, Scalar* out) {
   constexpr int kLanes = 8, kSums = kDepthMap ? 8 : 5;
   Scalar acc[kSums][kLanes] = {};
-  auto add = [&](int c, int l) {
+  auto add = [&](int c, int l) MIVS_ALWAYS_INLINE {
     const Scalar ac = a[c] * (p[c + 1] - p[c - 1]);  // 2 a Ix / px
     const Scalar bc = a[c] * (p[c + stride] - p[c - stride]);
     const Scalar x = x0 + c * inv_px;

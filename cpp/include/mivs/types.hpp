@@ -16,6 +16,13 @@
 
 #include <Eigen/Core>
 
+/// For the small lambdas of the SIMD loops, which must be inlined to vectorise.
+#if defined(__GNUC__) || defined(__clang__)
+#define MIVS_ALWAYS_INLINE __attribute__((always_inline))
+#else
+#define MIVS_ALWAYS_INLINE
+#endif
+
 namespace mivs {
 
 using Scalar = double;
