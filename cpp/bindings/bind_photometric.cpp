@@ -30,16 +30,21 @@ void bind_photometric(py::module_& m) {
           py::arg("image"), "sum_k (I_k - I*_k)^2 [DM11, eq. (4)].")
       .def(
           "terms",
-          [](const mivs::PhotometricKernel& k, const ImageRef& image,
-             const ImageRef& interaction_image, bool with_normal) {
+          [](const mivs::PhotometricKernel& k, const ImageRef& image, const py::object& interaction_image,
+             bool with_normal) {
             mivs::PhotometricTerms t;
-            {
+            if (interaction_image.is_none()) {
               py::gil_scoped_release release;
-              t = k.terms(image, interaction_image, with_normal);
+              t = k.terms(image, with_normal);
+            } else {
+              const auto other = interaction_image.cast<ImageRef>();
+              py::gil_scoped_release release;
+              t = k.terms(image, other, with_normal);
             }
             return py::make_tuple(t.cost, t.rhs, t.normal);
           },
-          py::arg("image"), py::arg("interaction_image"), py::kw_only(),
+          py::arg("image"), py::arg("interaction_image") = py::none(), py::kw_only(),
           py::arg("with_normal") = false,
-          "(cost, L_I^T e, L_I^T L_I) with L_I from the gradients of interaction_image.");
+          "(cost, L_I^T e, L_I^T L_I) with L_I from the gradients of interaction_image "
+          "(None: the reference's).");
 }

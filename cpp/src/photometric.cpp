@@ -40,10 +40,21 @@ Scalar PhotometricKernel::cost(const ImageRef& image) const {
   return c;
 }
 
+PhotometricTerms PhotometricKernel::terms(const ImageRef& image, bool with_normal) const {
+  return terms_unchecked(image, reference_, with_normal, true);
+}
+
 PhotometricTerms PhotometricKernel::terms(const ImageRef& image, const ImageRef& interaction_image,
                                           bool with_normal) const {
-  check_image(image, "image");
-  check_image(interaction_image, "interaction_image");
+  const bool same = interaction_image.data() == image.data() && interaction_image.rows() == image.rows() &&
+                    interaction_image.cols() == image.cols() && interaction_image.outerStride() == image.outerStride();
+  if (!same) check_image(interaction_image, "interaction_image");
+  return terms_unchecked(image, interaction_image, with_normal, true);
+}
+
+PhotometricTerms PhotometricKernel::terms_unchecked(const ImageRef& image, const ImageRef& interaction_image,
+                                                    bool with_normal, bool check) const {
+  if (check) check_image(image, "image");
   PhotometricTerms t;
   const Scalar inv_z = 1.0 / depth_;
   const Scalar inv_px = 1.0 / camera_.px, inv_py = 1.0 / camera_.py;
@@ -52,14 +63,23 @@ PhotometricTerms PhotometricKernel::terms(const ImageRef& image, const ImageRef&
   // Plain scalar accumulators: Eigen temporaries here cost store-forwarding stalls.
   Scalar rhs[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
   std::vector<Scalar> e;
-  Scalar cost = 0.0;  // a local: the stores to e could alias t.cost
+  constexpr int kLanes = 8;  // partial sums of the cost, SIMD across pixels, added in a fixed order
+  Scalar cost_lanes[kLanes] = {};
   for (const PixelRun& run : pixels_.runs()) {
     e.resize(static_cast<std::size_t>(run.count));
     const Scalar* cur = image.data() + run.row * image.outerStride() + run.col;
     const Scalar* ref = reference_.data() + run.row * reference_.outerStride() + run.col;
-    for (int c = 0; c < run.count; ++c) {
-      e[c] = cur[c] - ref[c];
-      cost += e[c] * e[c];
+    Scalar* ep = e.data();
+    int c = 0;
+    for (; c + kLanes <= run.count; c += kLanes) {
+      for (int l = 0; l < kLanes; ++l) {
+        ep[c + l] = cur[c + l] - ref[c + l];
+        cost_lanes[l] += ep[c + l] * ep[c + l];
+      }
+    }
+    for (int l = 0; c < run.count; ++c, ++l) {
+      ep[c] = cur[c] - ref[c];
+      cost_lanes[l] += ep[c] * ep[c];
     }
     add_row_jacobian_sum(g, stride, run.row, run.col, run.count, e.data(), camera_, inv_z, nullptr, rhs);
     if (!with_normal) continue;
@@ -73,7 +93,8 @@ PhotometricTerms PhotometricKernel::terms(const ImageRef& image, const ImageRef&
       }
     }
   }
-  t.cost = cost;
+  t.cost = ((cost_lanes[0] + cost_lanes[4]) + (cost_lanes[2] + cost_lanes[6])) +
+           ((cost_lanes[1] + cost_lanes[5]) + (cost_lanes[3] + cost_lanes[7]));
   for (int a = 0; a < 6; ++a) t.rhs[a] = rhs[a];
   if (with_normal) t.normal.triangularView<Eigen::StrictlyLower>() = t.normal.transpose();
   return t;

@@ -12,11 +12,12 @@ from .camera import CameraIntrinsics
 MAX_INTENSITY = 255.0
 
 
-def as_image(array, name: str) -> np.ndarray:
+def as_image(array, name: str, check: bool = True) -> np.ndarray:
     """A C-contiguous float64 copy-or-view of a 2-D intensity image in [0, 255].
 
     Out-of-range intensities raise rather than being clipped: a value outside
     [0, 255] means the caller's image is not what the kernel's binning assumes.
+    ``check=False`` leaves that check to a kernel that makes it on the same array.
     """
     arr = np.asarray(array)
     if arr.dtype == np.bool_ or not (
@@ -28,7 +29,8 @@ def as_image(array, name: str) -> np.ndarray:
     if arr.size == 0:
         raise ValueError(f"{name}: must not be empty, got shape {arr.shape}")
     out = np.ascontiguousarray(arr, dtype=np.float64)
-    _core.check_intensities(out, name)  # one pass: NaN, inf and the range [0, 255]
+    if check:
+        _core.check_intensities(out, name)  # one pass: NaN, inf and the range [0, 255]
     return out
 
 

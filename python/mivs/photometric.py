@@ -71,7 +71,7 @@ class PhotometricServo:
             self.reference, as_mask(mask, ref.shape), px=c.px, py=c.py, u0=c.u0, v0=c.v0,
             depth=self.depth,
         )
-        _, _, h_star = self._kernel.terms(self.reference, self.reference, with_normal=True)
+        _, _, h_star = self._kernel.terms(self.reference, with_normal=True)
         eig = np.linalg.eigvalsh(h_star)
         if not eig[0] > 1e-9 * eig[-1]:
             raise ValueError("reference: too little texture, L_I^T L_I at the desired image is singular")
@@ -85,7 +85,7 @@ class PhotometricServo:
         """Camera twist (6,) of the Levenberg-Marquardt law."""
         img = self._prepare(image)
         if self.interaction == "desired":
-            _, rhs, _ = self._kernel.terms(img, self.reference, with_normal=False)
+            _, rhs, _ = self._kernel.terms(img, with_normal=False)
             h = self._h_star
         else:
             _, rhs, h = self._kernel.terms(img, img, with_normal=True)
@@ -99,6 +99,8 @@ class PhotometricServo:
         return v
 
     def _prepare(self, image) -> np.ndarray:
-        img = as_image(image, "image")
+        # Unfiltered, the kernel checks the intensities of exactly this array (naming it
+        # "image"), so the check is not made twice.
+        img = as_image(image, "image", check=self.prefilter)
         same_shape(img, self.reference)
         return _prefilter(img) if self.prefilter else img

@@ -35,10 +35,15 @@ class PhotometricKernel {
   PhotometricTerms terms(const ImageRef& image, const ImageRef& interaction_image,
                          bool with_normal) const;
 
+  /// The same with L_I from the reference's gradients (checked once, at construction).
+  PhotometricTerms terms(const ImageRef& image, bool with_normal) const;
+
   const RowMatrixXd& reference() const { return reference_; }
 
  private:
   void check_image(const ImageRef& image, const char* name) const;
+  PhotometricTerms terms_unchecked(const ImageRef& image, const ImageRef& interaction_image, bool with_normal,
+                                   bool check) const;
 
   RowMatrixXd reference_;
   PixelSet pixels_;
