@@ -153,9 +153,11 @@ class HistogramPass {
 #if defined(__AVX512F__)
     for (int c = 0; c < m; ++c) {
       Scalar* sums = base + pair_[c];
-      const __m512d w = _mm512_broadcast_f64x4(_mm256_load_pd(&w_[4 * c]));  // (w, w)
-      const __m512d a = _mm512_insertf64x4(_mm512_set1_pd(u0_[c]), _mm256_set1_pd(u1_[c]), 1);
-      const __m512d b = _mm512_insertf64x4(_mm512_set1_pd(u2_[c]), _mm256_set1_pd(u3_[c]), 1);
+      // (The zero-masking forms with a full mask: GCC 12 warns that the plain ones'
+      // undefined upper halves may be used uninitialised.)
+      const __m512d w = _mm512_maskz_broadcast_f64x4(0xFF, _mm256_load_pd(&w_[4 * c]));  // (w, w)
+      const __m512d a = _mm512_mask_broadcastsd_pd(_mm512_set1_pd(u0_[c]), 0xF0, _mm_set_sd(u1_[c]));
+      const __m512d b = _mm512_mask_broadcastsd_pd(_mm512_set1_pd(u2_[c]), 0xF0, _mm_set_sd(u3_[c]));
       _mm512_storeu_pd(sums, _mm512_fmadd_pd(a, w, _mm512_loadu_pd(sums)));
       _mm512_storeu_pd(sums + 8, _mm512_fmadd_pd(b, w, _mm512_loadu_pd(sums + 8)));
     }

@@ -8,6 +8,8 @@
 
 #include <Eigen/Eigenvalues>
 
+#include "mivs/image_gradient.hpp"
+#include "mivs/interaction.hpp"
 #include "mivs/mutual_information.hpp"
 #include "mivs/photometric.hpp"
 
@@ -105,6 +107,65 @@ TEST(MutualInformation, Eq22IsPositiveSemiDefinite) {
   const mivs::MIDerivatives d = at(m, mivs::Vector6::Zero(), mivs::HessianKind::kApprox);
   const Eigen::SelfAdjointEigenSolver<mivs::Matrix6> eig(d.hessian);
   EXPECT_GT(eig.eigenvalues().minCoeff(), -1e-12 * eig.eigenvalues().maxCoeff());
+}
+
+// The camera kernel's image model written out per pixel (image_gradient.hpp,
+// interaction.hpp) for the generic chain rule mi_derivatives: J = dI/dv and
+// K = Ix Gx + Iy Gy + L^T nabla^2 I L (row-major 6x6) at every pixel in the border.
+struct PixelModel {
+  Eigen::VectorXd a, b;
+  mivs::RowMatrixX6d J;
+  RowMatrixXd K;
+};
+
+PixelModel pixel_model(const RowMatrixXd& img, const RowMatrixXd& ref, const mivs::Intrinsics& cam, double z,
+                       int border) {
+  const int rows = static_cast<int>(img.rows()), cols = static_cast<int>(img.cols());
+  const int n = (rows - 2 * border) * (cols - 2 * border);
+  PixelModel m{Eigen::VectorXd(n), Eigen::VectorXd(n), mivs::RowMatrixX6d(n, 6), RowMatrixXd(n, 36)};
+  int k = 0;
+  for (int r = border; r < rows - border; ++r) {
+    for (int c = border; c < cols - border; ++c, ++k) {
+      const mivs::PixelGradient d = mivs::gradient_at(img.data(), cols, r, c);
+      const mivs::PixelHessian dd = mivs::hessian_at(img.data(), cols, r, c);
+      const double x = (c - cam.u0) / cam.px, y = (r - cam.v0) / cam.py;
+      const double ix = d.du * cam.px, iy = d.dv * cam.py;
+      double J[6];
+      mivs::image_jacobian(ix, iy, x, y, 1.0 / z, J);
+      const mivs::PointInteraction L = mivs::point_interaction(x, y, 1.0 / z);
+      const mivs::WarpHessian w = mivs::warp_hessian(x, y, 1.0 / z);
+      Eigen::Matrix2d hess;
+      hess << dd.uu * cam.px * cam.px, dd.uv * cam.px * cam.py, dd.uv * cam.px * cam.py, dd.vv * cam.py * cam.py;
+      Eigen::Matrix<double, 2, 6> l;
+      l << L.lx, L.ly;
+      const mivs::Matrix6 K = ix * w.gx + iy * w.gy + l.transpose() * hess * l;
+      m.a[k] = img(r, c);
+      m.b[k] = ref(r, c);
+      for (int e = 0; e < 6; ++e) m.J(k, e) = J[e];
+      for (int e = 0; e < 36; ++e) m.K(k, e) = K(e / 6, e % 6);
+    }
+  }
+  return m;
+}
+
+// MIKernel sums its Hessians run by run in the Bernstein form (CameraRowHessian);
+// mi_derivatives pixel by pixel from given derivatives: the same sums.
+TEST(MutualInformation, CameraKernelMatchesTheGenericChainRule) {
+  const RowMatrixXd ref = textured(40, 56, 0.2), img = textured(40, 56, 0.35);
+  const mivs::Intrinsics cam{50.0, 52.0, 27.3, 19.6};
+  const PixelModel m = pixel_model(img, ref, cam, 0.9, 3);
+  for (const int bins : {8, 48}) {  // the per-pair and the direct histogram
+    const mivs::MIKernel k(ref, std::nullopt, cam, 0.9, bins, 3);
+    for (const auto kind : {mivs::HessianKind::kNone, mivs::HessianKind::kFull, mivs::HessianKind::kApprox}) {
+      const mivs::MIDerivatives d = k.derivatives(img, kind);
+      const mivs::MIDerivatives e = mivs::mi_derivatives(m.a, m.b, m.J, &m.K, bins, kind);
+      EXPECT_NEAR(d.value, e.value, 1e-12 * e.value);
+      EXPECT_LT((d.gradient - e.gradient).norm(), 1e-11 * e.gradient.norm());
+      if (kind != mivs::HessianKind::kNone) {
+        EXPECT_LT((d.hessian - e.hessian).norm(), 1e-11 * e.hessian.norm());
+      }
+    }
+  }
 }
 
 TEST(MutualInformation, HessianAtTheDesiredImageIsNegativeDefinite) {

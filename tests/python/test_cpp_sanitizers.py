@@ -9,15 +9,18 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_cpp_unit_tests_pass_under_asan_and_ubsan(tmp_path):
+@pytest.mark.parametrize("native", ["ON", "OFF"])  # the SIMD kernels (AVX-512 here) and their portable forms
+def test_cpp_unit_tests_pass_under_asan_and_ubsan(tmp_path, native):
     cmake = shutil.which("cmake")
     assert cmake, "cmake is needed to build the C++ tests"
     build = tmp_path / "build"
     configure = [cmake, "-S", str(ROOT), "-B", str(build), "-DMIVS_PYTHON=OFF", "-DMIVS_BUILD_TESTS=ON",
-                 "-DMIVS_SANITIZE=ON", "-DMIVS_WERROR=ON", "-DCMAKE_BUILD_TYPE=Debug"]
+                 "-DMIVS_SANITIZE=ON", "-DMIVS_WERROR=ON", "-DCMAKE_BUILD_TYPE=Debug", f"-DMIVS_NATIVE={native}"]
     if shutil.which("ninja"):
         configure += ["-G", "Ninja"]
     env = {**os.environ, "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=1", "UBSAN_OPTIONS": "print_stacktrace=1"}
