@@ -44,7 +44,13 @@ using ConstArray4 = Eigen::Map<const Weights4, Eigen::Unaligned>;
 /// larger ones bin every pixel directly.
 constexpr int kMaxPairBins = 32;
 
-constexpr int kChunk = 64;  ///< pixels per chunk of the SIMD passes (a multiple of 8)
+constexpr int kChunk = 64;  ///< pixels per chunk of the SIMD passes (a multiple of kLanes)
+
+/// The first 64-byte aligned address from p on (buffers allocated 8 values longer).
+inline Scalar* align64(Scalar* p) {
+  const auto a = reinterpret_cast<std::uintptr_t>(p);
+  return p + ((64 - a % 64) % 64) / sizeof(Scalar);
+}
 
 /// out[4 c .. 4 c + 3] = bernstein3(t[c]) for c < m (m <= kChunk; out holds 4 kChunk):
 /// the reference's Bernstein weights, formed as the passes go from 8 bytes per
@@ -91,8 +97,8 @@ class HistogramPass {
         pairs_(n_bins <= kMaxPairBins),
         size_(pairs_ ? static_cast<std::size_t>(16 * n_bins * n_bins) : hist_.joint.size()),
         copy_stride_(size_ + kPad),
-        storage_(copy_stride_ * kCopies + kAlign, 0.0),
-        partial_(aligned(storage_.data())),
+        storage_(copy_stride_ * kCopies + 8, 0.0),
+        partial_(align64(storage_.data())),
         scale_(n_bins / kMaxIntensity) {}
   HistogramPass(const HistogramPass&) = delete;  // partial_ points into storage_
   HistogramPass& operator=(const HistogramPass&) = delete;
@@ -104,15 +110,14 @@ class HistogramPass {
       return;
     }
     const int nb = hist_.n_bins, copy_stride = static_cast<int>(copy_stride_);
-    const Scalar top = nb, scale = scale_;
+    const Scalar scale = scale_;
     for (int c0 = 0; c0 < count; c0 += kChunk) {
       const int m = std::min(kChunk, count - c0);
       // bin positions and bernstein3 of a chunk of current pixels, SIMD across pixels
       for (int c = 0; c < m; ++c) {
-        const Scalar ibar = std::min(std::max(values[c0 + c] * scale, Scalar{0}), top);
-        const int b = std::min(static_cast<int>(ibar), nb - 1);  // bin_position, inlined
-        const Scalar t = ibar - b, s = 1.0 - t;
-        pair_[c] = 16 * (b * nb + bins.first[k0 + c0 + c]) + (c % kCopies) * copy_stride;
+        const BinPosition a = bin_position(values[c0 + c] * scale, nb);
+        const Scalar t = a.t, s = 1.0 - t;
+        pair_[c] = 16 * (a.first * nb + bins.first[k0 + c0 + c]) + (c % kCopies) * copy_stride;
         u0_[c] = s * s * s;
         u1_[c] = s * s * t;
         u2_[c] = s * t * t;
@@ -189,13 +194,8 @@ class HistogramPass {
   /// copy wait for the stores of the previous pixel's copy (4K aliasing).
   static constexpr std::size_t kPad = 16;
   std::size_t copy_stride_;
-  /// 64-byte aligned partial sums: a pair's 16 moments are two whole cache lines
+  /// 64-byte aligned partial sums (align64): a pair's 16 moments are two whole cache lines
   /// (a line-split read-modify-write costs twice the time and defeats store forwarding).
-  static constexpr std::size_t kAlign = 64 / sizeof(Scalar);
-  static Scalar* aligned(Scalar* p) {
-    const auto a = reinterpret_cast<std::uintptr_t>(p);
-    return p + ((64 - a % 64) % 64) / sizeof(Scalar);
-  }
   std::vector<Scalar> storage_;
   Scalar* partial_;
   Scalar scale_;
@@ -245,14 +245,13 @@ class PairScores {
   /// scores[c] for the pixels values[0 .. count) against the reference bins fb, ub.
   void run(const Scalar* values, const int* fb, const Scalar* tb, int count, Scalar* scores) {
     const int nb = n_bins_;
-    const Scalar top = nb, scale = nb / kMaxIntensity;
+    const Scalar scale = nb / kMaxIntensity;
     for (int c0 = 0; c0 < count; c0 += kChunk) {
       const int m = std::min(kChunk, count - c0);
       for (int c = 0; c < m; ++c) {  // bin positions and bernstein2, SIMD across pixels
-        const Scalar ibar = std::min(std::max(values[c0 + c] * scale, Scalar{0}), top);
-        const int b = std::min(static_cast<int>(ibar), nb - 1);  // bin_position, inlined
-        const Scalar t = ibar - b, s = 1.0 - t;
-        pair_[c] = 16 * (b * nb + fb[c0 + c]);
+        const BinPosition a = bin_position(values[c0 + c] * scale, nb);
+        const Scalar t = a.t, s = 1.0 - t;
+        pair_[c] = 16 * (a.first * nb + fb[c0 + c]);
         b0_[c] = s * s;
         b1_[c] = s * t;
         b2_[c] = t * t;
@@ -306,7 +305,7 @@ inline const Eigen::Matrix<Scalar, 4, 2>& parzen_d2_from_bernstein1() {
 class CameraRowHessian {
  public:
   CameraRowHessian(const std::vector<Scalar>& g, const JointHistogram& h, bool full)
-      : nb_(h.n_bins), full_(full), q_(kTable * nb_ * nb_), moments_(kMoment * nb_ * nb_ + kAlign, 0.0) {
+      : nb_(h.n_bins), full_(full), q_(kTable * nb_ * nb_), moments_(kMoment * nb_ * nb_ + 8, 0.0) {
     const Eigen::Matrix<Scalar, 4, 4>& a = parzen_from_bernstein3();
     const Eigen::Matrix<Scalar, 4, 3>& d1 = parzen_d1_from_bernstein2();
     const Eigen::Matrix<Scalar, 4, 2>& d2 = parzen_d2_from_bernstein1();
@@ -319,8 +318,7 @@ class CameraRowHessian {
         q.row(5).setZero();
       }
     }
-    const auto addr = reinterpret_cast<std::uintptr_t>(moments_.data());
-    m_ = moments_.data() + ((64 - addr % 64) % 64) / sizeof(Scalar);
+    m_ = align64(moments_.data());
   }
 
   /// Adds one run's terms: dp moments, the second-order sum into `second` (upper
@@ -332,7 +330,7 @@ class CameraRowHessian {
     const Eigen::Index stride = src.stride;
     const Scalar px = src.cam.px, py = src.cam.py, sc = src.scale, iz = src.inv_z;
     const Scalar y = src.y_of(run.row), x0 = src.x_of(run.col), dx = src.inv_px;
-    const Scalar top = nb_, scale = sc;
+    const Scalar scale = sc;
     // dIbar/dv = sum_e e_k V_e: e = (Ix, Iy, Ix x, Iy x, Ix x^2), V = -s (lx0, ly0, lx1, ly1, lx2)
     // with L_x = lx0 + x lx1 + x^2 lx2 and L_y = ly0 + x ly1 (point_interaction)
     alignas(64) const Scalar v[5][8] = {
@@ -341,15 +339,14 @@ class CameraRowHessian {
         {0.0, 0.0, -sc * iz, -sc * y, 0.0, 0.0, 0.0, 0.0},
         {0.0, 0.0, 0.0, 0.0, sc * y, sc, 0.0, 0.0},
         {0.0, 0.0, 0.0, 0.0, sc, 0.0, 0.0, 0.0}};
-    Scalar acc[kRowMoments][8] = {};
+    Scalar acc[kRowMoments][kLanes] = {};
     for (int c0 = 0; c0 < run.count; c0 += kChunk) {
       const int m = std::min(kChunk, run.count - c0);
       const Scalar* pc = p + c0;
       for (int c = 0; c < m; ++c) {  // SIMD across pixels
-        const Scalar ibar = std::min(std::max(pc[c] * scale, Scalar{0}), top);
-        const int b = std::min(static_cast<int>(ibar), nb_ - 1);  // bin_position, inlined
-        const Scalar t = ibar - b, s = 1.0 - t;
-        pair_[c] = b * nb_ + fb[c0 + c];
+        const BinPosition a = bin_position(pc[c] * scale, nb_);
+        const Scalar t = a.t, s = 1.0 - t;
+        pair_[c] = a.first * nb_ + fb[c0 + c];
         b20_[c] = s * s;
         b21_[c] = s * t;
         b22_[c] = t * t;
@@ -399,8 +396,8 @@ class CameraRowHessian {
         acc[15][l] += a_x, acc[16][l] += a_x * x, acc[17][l] += a_x * xx, acc[18][l] += a_x * x3;
         acc[19][l] += a_y, acc[20][l] += a_y * x, acc[21][l] += a_y * xx;
       };
-      for (; c + 8 <= m; c += 8) {
-        for (int l = 0; l < 8; ++l) moments(c + l, l);
+      for (; c + kLanes <= m; c += kLanes) {
+        for (int l = 0; l < kLanes; ++l) moments(c + l, l);
       }
       for (int l = 0; c < m; ++c, ++l) moments(c, l);
     }
@@ -436,7 +433,6 @@ class CameraRowHessian {
   static constexpr int kTable = 24;    ///< per pair: Q1 (3 x 4), Q2 (2 x 4), padding
   static constexpr int kMoment = 96;   ///< per pair: 3 x 4 moments of 8 (6 used)
   static constexpr int kRowMoments = 22;
-  static constexpr std::size_t kAlign = 64 / sizeof(Scalar);
 
   /// moments[pair][i][j] += bernstein2_i bernstein3*_j dIbar/dv for the chunk's pixels.
   void add_dp_moments(int m, const Scalar (&v)[5][8]) {
@@ -494,12 +490,9 @@ class CameraRowHessian {
   }
 
   /// second += the run's L^T C L and warp terms from its moments (lane sums in a fixed order).
-  static void add_second_order(const Scalar (&acc)[kRowMoments][8], Scalar y, Scalar iz, Matrix6& h) {
+  static void add_second_order(const Scalar (&acc)[kRowMoments][kLanes], Scalar y, Scalar iz, Matrix6& h) {
     Scalar mo[kRowMoments];
-    for (int j = 0; j < kRowMoments; ++j) {
-      const Scalar* v = acc[j];
-      mo[j] = ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7]));
-    }
+    for (int j = 0; j < kRowMoments; ++j) mo[j] = sum_lanes(acc[j]);
     const Scalar* mxx = mo;
     const Scalar* mxy = mo + 5;
     const Scalar* myy = mo + 10;

@@ -63,8 +63,7 @@ PhotometricTerms PhotometricKernel::terms_unchecked(const ImageRef& image, const
   // Plain scalar accumulators: Eigen temporaries here cost store-forwarding stalls.
   Scalar rhs[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
   std::vector<Scalar> e;
-  constexpr int kLanes = 8;  // partial sums of the cost, SIMD across pixels, added in a fixed order
-  Scalar cost_lanes[kLanes] = {};
+  Scalar cost_lanes[kLanes] = {};  // partial sums of the cost (sum_lanes)
   for (const PixelRun& run : pixels_.runs()) {
     e.resize(static_cast<std::size_t>(run.count));
     const Scalar* cur = image.data() + run.row * image.outerStride() + run.col;
@@ -93,8 +92,7 @@ PhotometricTerms PhotometricKernel::terms_unchecked(const ImageRef& image, const
       }
     }
   }
-  t.cost = ((cost_lanes[0] + cost_lanes[4]) + (cost_lanes[2] + cost_lanes[6])) +
-           ((cost_lanes[1] + cost_lanes[5]) + (cost_lanes[3] + cost_lanes[7]));
+  t.cost = sum_lanes(cost_lanes);
   for (int a = 0; a < 6; ++a) t.rhs[a] = rhs[a];
   if (with_normal) t.normal.triangularView<Eigen::StrictlyLower>() = t.normal.transpose();
   return t;

@@ -44,12 +44,11 @@ inline void image_jacobian(Scalar ix, Scalar iy, Scalar x, Scalar y, Scalar inv_
 
 namespace detail {
 
-/// The moments of add_row_jacobian_sum, kLanes partial sums each (SIMD across
-/// pixels), added lane by lane in a fixed order: the result depends on the input only.
+/// The moments of add_row_jacobian_sum, kLanes partial sums each (sum_lanes).
 template <bool kDepthMap>
 inline void row_moments(const Scalar* p, Eigen::Index stride, int count, const Scalar* a, Scalar x0, Scalar inv_px,
                         const Scalar* inv_depth, Scalar* out) {
-  constexpr int kLanes = 8, kSums = kDepthMap ? 8 : 5;
+  constexpr int kSums = kDepthMap ? 8 : 5;
   Scalar acc[kSums][kLanes] = {};
   auto add = [&](int c, int l) MIVS_ALWAYS_INLINE {
     const Scalar ac = a[c] * (p[c + 1] - p[c - 1]);  // 2 a Ix / px
@@ -71,10 +70,7 @@ inline void row_moments(const Scalar* p, Eigen::Index stride, int count, const S
     for (int l = 0; l < kLanes; ++l) add(c + l, l);
   }
   for (int l = 0; c < count; ++c, ++l) add(c, l);
-  for (int j = 0; j < kSums; ++j) {
-    const Scalar* v = acc[j];
-    out[j] = ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7]));
-  }
+  for (int j = 0; j < kSums; ++j) out[j] = sum_lanes(acc[j]);
 }
 
 }  // namespace detail

@@ -34,6 +34,14 @@ using RowMatrixXu8 = Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic,
 /// Per-pixel 6-vectors (one row per pixel), e.g. image Jacobians J_I_v.
 using RowMatrixX6d = Eigen::Matrix<Scalar, Eigen::Dynamic, 6, Eigen::RowMajor>;
 
+/// Lanes of the partial sums the SIMD loops keep (SIMD across pixels).
+inline constexpr int kLanes = 8;
+
+/// The sum of kLanes partial sums, in a fixed order: results depend on the input only.
+inline Scalar sum_lanes(const Scalar* v) {
+  return ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7]));
+}
+
 using ImageRef = Eigen::Ref<const RowMatrixXd>;
 using MaskRef = Eigen::Ref<const RowMatrixXu8>;
 
