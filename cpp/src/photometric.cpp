@@ -41,7 +41,7 @@ Scalar PhotometricKernel::cost(const ImageRef& image) const {
 }
 
 PhotometricTerms PhotometricKernel::terms(const ImageRef& image, bool with_normal) const {
-  return terms_unchecked(image, reference_, with_normal, true);
+  return compute_terms(image, reference_, with_normal);
 }
 
 PhotometricTerms PhotometricKernel::terms(const ImageRef& image, const ImageRef& interaction_image,
@@ -49,12 +49,12 @@ PhotometricTerms PhotometricKernel::terms(const ImageRef& image, const ImageRef&
   const bool same = interaction_image.data() == image.data() && interaction_image.rows() == image.rows() &&
                     interaction_image.cols() == image.cols() && interaction_image.outerStride() == image.outerStride();
   if (!same) check_image(interaction_image, "interaction_image");
-  return terms_unchecked(image, interaction_image, with_normal, true);
+  return compute_terms(image, interaction_image, with_normal);
 }
 
-PhotometricTerms PhotometricKernel::terms_unchecked(const ImageRef& image, const ImageRef& interaction_image,
-                                                    bool with_normal, bool check) const {
-  if (check) check_image(image, "image");
+PhotometricTerms PhotometricKernel::compute_terms(const ImageRef& image, const ImageRef& interaction_image,
+                                                  bool with_normal) const {
+  check_image(image, "image");
   PhotometricTerms t;
   const Scalar inv_z = 1.0 / depth_;
   const Scalar inv_px = 1.0 / camera_.px, inv_py = 1.0 / camera_.py;

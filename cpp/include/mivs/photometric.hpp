@@ -42,8 +42,8 @@ class PhotometricKernel {
 
  private:
   void check_image(const ImageRef& image, const char* name) const;
-  PhotometricTerms terms_unchecked(const ImageRef& image, const ImageRef& interaction_image, bool with_normal,
-                                   bool check) const;
+  /// Checks `image` (the caller checks `interaction_image`) and computes the terms.
+  PhotometricTerms compute_terms(const ImageRef& image, const ImageRef& interaction_image, bool with_normal) const;
 
   RowMatrixXd reference_;
   PixelSet pixels_;
