@@ -103,8 +103,11 @@ class HistogramPass {
   HistogramPass(const HistogramPass&) = delete;  // partial_ points into storage_
   HistogramPass& operator=(const HistogramPass&) = delete;
 
-  /// Adds the pixels values[0 .. count) against the reference bins from `k0` on.
-  void add(const Scalar* values, int count, const ReferenceBins& bins, Eigen::Index k0) {
+  /// Adds the pixels values[0 .. count) against the reference bins from `k0` on;
+  /// with `grouped`, also stores each pixel's clamped Ibar = first + t at its
+  /// place in the grouped order (ReferenceBins::rank) for GroupedScores.
+  void add(const Scalar* values, int count, const ReferenceBins& bins, Eigen::Index k0,
+           Scalar* grouped = nullptr) {
     if (!pairs_) {
       for (int c = 0; c < count; ++c) add_direct(values[c], bins.first[k0 + c], bins.t[k0 + c]);
       return;
@@ -122,6 +125,11 @@ class HistogramPass {
         u1_[c] = s * s * t;
         u2_[c] = s * t * t;
         u3_[c] = t * t * t;
+        ibar_[c] = a.first + t;  // exact: t = ibar - first has no rounding error
+      }
+      if (grouped != nullptr) {
+        const int* place = &bins.rank[k0 + c0];
+        for (int c = 0; c < m; ++c) grouped[place[c]] = ibar_[c];
       }
       bernstein3_interleaved(&bins.t[k0 + c0], m, w_);
       // the moments u u*^T of pair (fa, fb); pixel c into partial sum c mod kCopies
@@ -200,16 +208,18 @@ class HistogramPass {
   Scalar* partial_;
   Scalar scale_;
   alignas(64) int pair_[kChunk];
-  alignas(64) Scalar u0_[kChunk], u1_[kChunk], u2_[kChunk], u3_[kChunk], w_[4 * kChunk];
+  alignas(64) Scalar u0_[kChunk], u1_[kChunk], u2_[kChunk], u3_[kChunk], w_[4 * kChunk], ibar_[kChunk];
 };
 
-/// The joint histogram of a source's pixels against the reference's bins.
+/// The joint histogram of a source's pixels against the reference's bins; with
+/// `grouped`, also every pixel's Ibar in the grouped order (HistogramPass::add).
 template <class Source>
-JointHistogram joint_histogram(const Source& src, const ReferenceBins& bins, int n_bins) {
+JointHistogram joint_histogram(const Source& src, const ReferenceBins& bins, int n_bins,
+                               Scalar* grouped = nullptr) {
   HistogramPass pass(n_bins);
   Eigen::Index k0 = 0;
   for (const PixelRun& run : src.runs()) {
-    pass.add(src.values(run), run.count, bins, k0);
+    pass.add(src.values(run), run.count, bins, k0, grouped);
     k0 += run.count;
   }
   return pass.finish(src.size());
@@ -224,57 +234,116 @@ inline Scalar pixel_score(const Scalar* g, int stride, int index, const Weights4
   return (u * wb).sum();
 }
 
-/// The scores s_k of pass 2 in the Bernstein form of HistogramPass: with
-/// dphi = D bernstein2(t) and phi* = A u*, s_k = bernstein2(t_k)^T Q u*_k with
-/// Q = D^T G_block A, 3x4 per pair (fa, fb), formed once per call.
-class PairScores {
+/// The scores s_k of pass 2, the pixels taken in the grouped order of
+/// ReferenceBins (by the first reference bin fb).
+///
+/// On the 4x4 bins from (fa, fb), s_k = dphi(t_k)^T G_block phi(t*_k) is a
+/// polynomial of degree 2 in t_k and 3 in t*_k: s_k = sum_{a<3, m<4} C_am
+/// t_k^a t*_k^m with C = P2^T D1^T G_block A P3 (bspline.hpp's Bernstein
+/// matrices D1, A; P2, P3 from the power to the Bernstein basis), formed once
+/// per pair and call and evaluated by Horner's rule (11 multiply-adds). Inside a
+/// group only fa varies, so each of the 12 coefficients is a table over fa that
+/// fits in one or two registers: AVX-512 builds look the 8 pixels of a vector up
+/// with one permute per coefficient (at most 16 bins), the others (and more
+/// bins) one pixel at a time. Signed terms: s_k is a difference of log ratios
+/// in any basis; the power form adds no more than rounding (the oracle tests,
+/// 1e-10).
+class GroupedScores {
  public:
-  PairScores(const std::vector<Scalar>& g, const JointHistogram& h) : n_bins_(h.n_bins), q_(16 * n_bins_ * n_bins_) {
+  GroupedScores(const std::vector<Scalar>& g, const JointHistogram& h)
+      : nb_(h.n_bins), lanes_((nb_ + 7) / 8 * 8), c_(static_cast<std::size_t>(kCoefficients * nb_ * lanes_) + 8, 0.0) {
     const Eigen::Matrix<Scalar, 4, 4>& a = parzen_from_bernstein3();
     const Eigen::Matrix<Scalar, 4, 3>& d = parzen_d1_from_bernstein2();
-    for (int fa = 0; fa < n_bins_; ++fa) {
-      for (int fb = 0; fb < n_bins_; ++fb) {
+    // bernstein2(t) = P2 (1, t, t^2), bernstein3(t) = P3 (1, t, t^2, t^3)
+    const Eigen::Matrix<Scalar, 3, 3> p2 = (Eigen::Matrix<Scalar, 3, 3>() << 1, -2, 1, 0, 1, -1, 0, 0, 1).finished();
+    const Eigen::Matrix<Scalar, 4, 4> p3 =
+        (Eigen::Matrix<Scalar, 4, 4>() << 1, -3, 3, -1, 0, 1, -2, 1, 0, 0, 1, -1, 0, 0, 0, 1).finished();
+    const Eigen::Matrix<Scalar, 3, 4> left = p2.transpose() * d.transpose();
+    const Eigen::Matrix<Scalar, 4, 4> right = a * p3;
+    table_ = align64(c_.data());
+    for (int fb = 0; fb < nb_; ++fb) {
+      for (int fa = 0; fa < nb_; ++fa) {
         const JointHistogram::ConstBlock gb(&g[h.bin_index(fa, fb)], Eigen::OuterStride<>(h.stride));
-        Eigen::Map<Eigen::Matrix<Scalar, 4, 4, Eigen::RowMajor>> q(&q_[16 * (fa * n_bins_ + fb)]);
-        q.setZero();
-        q.topRows<3>() = d.transpose() * gb * a;
+        const Eigen::Matrix<Scalar, 3, 4> c = left * gb * right;
+        for (int i = 0; i < 3; ++i) {
+          for (int m = 0; m < 4; ++m) coefficients(fb, 3 * m + i)[fa] = c(i, m);
+        }
       }
     }
   }
+  GroupedScores(const GroupedScores&) = delete;  // table_ points into c_
+  GroupedScores& operator=(const GroupedScores&) = delete;
 
-  /// scores[c] for the pixels values[0 .. count) against the reference bins fb, ub.
-  void run(const Scalar* values, const int* fb, const Scalar* tb, int count, Scalar* scores) {
-    const int nb = n_bins_;
-    const Scalar scale = nb / kMaxIntensity;
-    for (int c0 = 0; c0 < count; c0 += kChunk) {
-      const int m = std::min(kChunk, count - c0);
-      for (int c = 0; c < m; ++c) {  // bin positions and bernstein2, SIMD across pixels
-        const BinPosition a = bin_position(values[c0 + c] * scale, nb);
-        const Scalar t = a.t, s = 1.0 - t;
-        pair_[c] = 16 * (a.first * nb + fb[c0 + c]);
-        b0_[c] = s * s;
-        b1_[c] = s * t;
-        b2_[c] = t * t;
-      }
-      bernstein3_interleaved(tb + c0, m, ub_);
-      for (int c = 0; c < m; ++c) {  // r = Q^T bernstein2, times u*: 4 terms of the score
-        const Scalar* q = &q_[pair_[c]];
-        const Weights4 r = b0_[c] * ConstArray4(q) + b1_[c] * ConstArray4(q + 4) + b2_[c] * ConstArray4(q + 8);
-        Eigen::Map<Weights4> terms(&terms_[4 * c]);
-        terms = r * Eigen::Map<const Weights4>(&ub_[4 * c]);
-      }
-      for (int c = 0; c < m; ++c) {  // their sums, in a fixed order
-        const Scalar* t = &terms_[4 * c];
-        scores[c0 + c] = (t[0] + t[1]) + (t[2] + t[3]);
+  /// scores[k] for every pixel k, from the pixels' Ibar in the grouped order.
+  void run(const Scalar* ibar, const ReferenceBins& bins, Scalar* scores) const {
+    for (int fb = 0; fb < nb_; ++fb) {
+      int p = bins.group[fb];
+      const int end = bins.group[fb + 1];
+#if defined(__AVX512F__)
+      if (nb_ <= 8) p = run_avx512<false>(fb, p, end, ibar, bins, scores);
+      if (nb_ > 8 && nb_ <= 16) p = run_avx512<true>(fb, p, end, ibar, bins, scores);
+#endif
+      const Scalar* q = coefficients(fb, 0);
+      const int l = lanes_;
+      for (; p < end; ++p) {
+        const BinPosition a = bin_position(ibar[p], nb_);
+        const Scalar t = a.t, ts = bins.t_sorted[p];
+        const Scalar* qa = q + a.first;
+        Scalar cm[4];
+        for (int m = 0; m < 4; ++m) cm[m] = (qa[(3 * m + 2) * l] * t + qa[(3 * m + 1) * l]) * t + qa[3 * m * l];
+        scores[bins.sorted[p]] = ((cm[3] * ts + cm[2]) * ts + cm[1]) * ts + cm[0];
       }
     }
   }
 
  private:
-  int n_bins_;
-  std::vector<Scalar> q_;
-  alignas(64) int pair_[kChunk];
-  alignas(64) Scalar b0_[kChunk], b1_[kChunk], b2_[kChunk], ub_[4 * kChunk], terms_[4 * kChunk];
+  static constexpr int kCoefficients = 12;  ///< C_am, stored as coefficient 3 m + a
+
+  /// The table over fa of coefficient i for the group fb (lanes_ values, 64-byte aligned).
+  Scalar* coefficients(int fb, int i) { return table_ + (fb * kCoefficients + i) * lanes_; }
+  const Scalar* coefficients(int fb, int i) const { return table_ + (fb * kCoefficients + i) * lanes_; }
+
+#if defined(__AVX512F__)
+  /// The group's whole vectors of 8 pixels from place p on; returns the first place left.
+  /// kTwo: the tables span two registers (9 to 16 bins).
+  template <bool kTwo>
+  int run_avx512(int fb, int p, int end, const Scalar* ibar, const ReferenceBins& bins, Scalar* scores) const {
+    __m512d lo[kCoefficients], hi[kCoefficients];
+    for (int i = 0; i < kCoefficients; ++i) {
+      lo[i] = _mm512_load_pd(coefficients(fb, i));
+      hi[i] = kTwo ? _mm512_load_pd(coefficients(fb, i) + 8) : lo[i];
+    }
+    auto lookup = [&](int i, __m512i fa) MIVS_ALWAYS_INLINE {
+      return kTwo ? _mm512_permutex2var_pd(lo[i], fa, hi[i]) : _mm512_permutexvar_pd(fa, lo[i]);
+    };
+    const __m512d zero = _mm512_setzero_pd(), top = _mm512_set1_pd(nb_);
+    const __m512i last = _mm512_set1_epi64(nb_ - 1);
+    for (; p + 8 <= end; p += 8) {
+      // bin_position, 8 pixels at once (ibar is already clamped; the clamp keeps it so)
+      const __m512d v = _mm512_min_pd(_mm512_max_pd(_mm512_loadu_pd(ibar + p), zero), top);
+      const __m512i fa = _mm512_min_epi64(_mm512_cvttpd_epi64(v), last);
+      const __m512d t = _mm512_sub_pd(v, _mm512_cvtepi64_pd(fa));
+      const __m512d ts = _mm512_loadu_pd(&bins.t_sorted[p]);
+      __m512d cm[4];
+      for (int m = 0; m < 4; ++m) {
+        const int i = 3 * m;
+        cm[m] = _mm512_fmadd_pd(_mm512_fmadd_pd(lookup(i + 2, fa), t, lookup(i + 1, fa)), t, lookup(i, fa));
+      }
+      const __m512d s = _mm512_fmadd_pd(_mm512_fmadd_pd(_mm512_fmadd_pd(cm[3], ts, cm[2]), ts, cm[1]), ts, cm[0]);
+      // back to pixel order: plain stores (a scatter instruction is slower here)
+      alignas(64) Scalar out[8];
+      _mm512_store_pd(out, s);
+      const int* k = &bins.sorted[p];
+      for (int l = 0; l < 8; ++l) scores[k[l]] = out[l];
+    }
+    return p;
+  }
+#endif
+
+  int nb_;
+  int lanes_;  ///< table length per coefficient: nb_ rounded up to 8
+  std::vector<Scalar> c_;
+  Scalar* table_ = nullptr;
 };
 
 /// parzen_weights_d2(t) = parzen_d2_from_bernstein1() * (1 - t, t).
@@ -541,6 +610,15 @@ class CameraRowHessian {
   alignas(64) Scalar ub_[4 * kChunk], t1_[4 * kChunk], t2_[4 * kChunk];
 };
 
+/// At least n values of this thread's scratch space, kept from call to call: fresh
+/// buffers of the gradient pass's size (a few hundred KB) would take a page fault
+/// per 4 KiB on every call. Each thread has its own, so the kernels stay thread-safe.
+Scalar* scratch(std::size_t n) {
+  thread_local std::vector<Scalar> buffer;
+  if (buffer.size() < n) buffer.resize(n);
+  return buffer.data();
+}
+
 /// The chain rule shared by every image model. `Source` provides size(),
 /// runs() (PixelRun, row-major pixel order), values(run) (the run's raw
 /// intensities, contiguous), jacobian(run, c, k, out) (dI_k/dv of pixel k,
@@ -556,22 +634,37 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   const Eigen::Index n = src.size();
   MIDerivatives out;
 
-  const JointHistogram h = joint_histogram(src, bins, n_bins);
+  const bool with_hessian = kind != HessianKind::kNone;
+  // The gradient alone of a camera (the work of eq. (21)): the histogram pass
+  // also leaves every Ibar in the grouped order, GroupedScores forms all the
+  // scores from it, and row_gradient sums them row by row.
+  const bool grouped = Source::kRowGradient && with_gradient && !with_hessian && n_bins <= kMaxPairBins &&
+                       !bins.sorted.empty();
+  Scalar* ibar = grouped ? scratch(2 * static_cast<std::size_t>(n)) : nullptr;  // then the scores
+  const JointHistogram h = joint_histogram(src, bins, n_bins, ibar);
   out.value = mutual_information(h);
   if (!with_gradient) return out;
 
   const std::vector<Scalar> g = log_ratio_table(h);
-  const bool with_hessian = kind != HessianKind::kNone;
   const bool full = kind == HessianKind::kFull;
-  std::vector<RowVector6> dp(with_hessian ? h.joint.size() : 0, RowVector6::Zero());
+  const Scalar inv_n = 1.0 / static_cast<Scalar>(n);
   Scalar grad[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-  Matrix6 second = Matrix6::Zero();  // sum_k (w_k J^T J + s_k K_k), upper triangle
   std::vector<Scalar> scores;
-  // The gradient alone: scores in the Bernstein form, summed row by row.
-  std::optional<PairScores> pair_scores;
   if constexpr (Source::kRowGradient) {
-    if (!with_hessian && n_bins <= kMaxPairBins) pair_scores.emplace(g, h);
+    if (grouped) {
+      Scalar* pixel_scores = ibar + n;
+      GroupedScores(g, h).run(ibar, bins, pixel_scores);
+      Eigen::Index k0 = 0;
+      for (const PixelRun& run : src.runs()) {
+        src.row_gradient(run, k0, pixel_scores + k0, grad);
+        k0 += run.count;
+      }
+      for (int d = 0; d < 6; ++d) out.gradient[d] = grad[d] * scale * inv_n;
+      return out;
+    }
   }
+  std::vector<RowVector6> dp(with_hessian ? h.joint.size() : 0, RowVector6::Zero());
+  Matrix6 second = Matrix6::Zero();  // sum_k (w_k J^T J + s_k K_k), upper triangle
 
   bool by_rows = false;  // the Hessians of a camera at constant depth, CameraRowHessian
   if constexpr (Source::kRowGradient) {
@@ -593,15 +686,6 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
     Eigen::Index k0 = 0;
     for (const PixelRun& run : src.runs()) {
       const Scalar* values = src.values(run);
-      if constexpr (Source::kRowGradient) {
-        if (pair_scores) {
-          scores.resize(static_cast<std::size_t>(run.count));
-          pair_scores->run(values, &bins.first[k0], &bins.t[k0], run.count, scores.data());
-          src.row_gradient(run, k0, scores.data(), grad);
-          k0 += run.count;
-          continue;
-        }
-      }
       for (int c = 0; c < run.count; ++c) {
         const Eigen::Index k = k0 + c;
         const BinPosition a = bin_position(values[c] * scale, n_bins);
@@ -631,7 +715,6 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
     }
   }
 
-  const Scalar inv_n = 1.0 / static_cast<Scalar>(n);
   for (int d = 0; d < 6; ++d) out.gradient[d] = grad[d] * scale * inv_n;
   if (!with_hessian) return out;
 
@@ -757,6 +840,23 @@ struct CameraSource {
 
 }  // namespace
 
+void ReferenceBins::group_by_first(int n_bins) {
+  const auto n = static_cast<int>(first.size());
+  group.assign(static_cast<std::size_t>(n_bins) + 1, 0);
+  for (const int f : first) ++group[f + 1];
+  for (int f = 0; f < n_bins; ++f) group[f + 1] += group[f];
+  std::vector<int> next(group.begin(), group.end() - 1);
+  sorted.resize(first.size());
+  rank.resize(first.size());
+  t_sorted.assign(first.size() + 8, 0.0);
+  for (int k = 0; k < n; ++k) {
+    const int p = next[first[k]]++;
+    sorted[p] = k;
+    rank[k] = p;
+    t_sorted[p] = t[k];
+  }
+}
+
 HessianKind parse_hessian_kind(const std::string& name) {
   if (name == "none") return HessianKind::kNone;
   if (name == "full") return HessianKind::kFull;
@@ -802,6 +902,7 @@ MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>&
   ref_values.reserve(static_cast<std::size_t>(pixels_.size()));
   for_each_pixel(pixels_, [&](int r, int c) { ref_values.push_back(reference_(r, c)); });
   bins_ = ReferenceBins(pixels_.size(), [&](Eigen::Index k) { return ref_values[k]; }, n_bins);
+  bins_.group_by_first(n_bins);
   if (depth_map) {
     if (depth_map->rows() != reference.rows() || depth_map->cols() != reference.cols()) {
       throw std::invalid_argument("depth: a depth map must have the reference's shape");

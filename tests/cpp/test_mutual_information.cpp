@@ -154,7 +154,9 @@ TEST(MutualInformation, CameraKernelMatchesTheGenericChainRule) {
   const RowMatrixXd ref = textured(40, 56, 0.2), img = textured(40, 56, 0.35);
   const mivs::Intrinsics cam{50.0, 52.0, 27.3, 19.6};
   const PixelModel m = pixel_model(img, ref, cam, 0.9, 3);
-  for (const int bins : {8, 48}) {  // the per-pair and the direct histogram
+  // per-pair histograms with the gradient's scores from one-register tables (4, 8),
+  // two-register tables (12, 16) and per-pixel tables (24, 32); the direct histogram (48)
+  for (const int bins : {4, 8, 12, 16, 24, 32, 48}) {
     const mivs::MIKernel k(ref, std::nullopt, cam, 0.9, bins, 3);
     for (const auto kind : {mivs::HessianKind::kNone, mivs::HessianKind::kFull, mivs::HessianKind::kApprox}) {
       const mivs::MIDerivatives d = k.derivatives(img, kind);

@@ -50,6 +50,18 @@ struct ReferenceBins {
   /// parzen_weights(t), or their Bernstein basis, as they go: 12 bytes per pixel
   /// stay in cache where the weights (32 or 64) would not.
   std::vector<Scalar> t;
+
+  /// The pixels grouped by `first` (a stable counting sort, so row-major inside
+  /// a group), for the gradient's scores: place p holds pixel sorted[p], the
+  /// group of bin f is [group[f], group[f + 1]), pixel k sits at rank[k], and
+  /// t_sorted[p] = t[sorted[p]] (padded by 8 values). Empty until group() is called.
+  std::vector<int> sorted;
+  std::vector<int> rank;
+  std::vector<int> group;
+  std::vector<Scalar> t_sorted;
+
+  /// Fills sorted, rank, group and t_sorted.
+  void group_by_first(int n_bins);
 };
 
 /// Which Hessian to compute alongside the gradient.
