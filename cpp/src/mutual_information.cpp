@@ -163,18 +163,8 @@ class HistogramPass {
   /// the chunk's m pixels; w_: the reference pixels' bernstein3.
   void add_moments(int m) {
     Scalar* base = partial_;
-#if defined(__AVX512F__)
-    for (int c = 0; c < m; ++c) {
-      Scalar* sums = base + pair_[c];
-      // (The zero-masking forms with a full mask: GCC 12 warns that the plain ones'
-      // undefined upper halves may be used uninitialised.)
-      const __m512d w = _mm512_maskz_broadcast_f64x4(0xFF, _mm256_load_pd(&w_[4 * c]));  // (w, w)
-      const __m512d a = _mm512_mask_broadcastsd_pd(_mm512_set1_pd(u0_[c]), 0xF0, _mm_set_sd(u1_[c]));
-      const __m512d b = _mm512_mask_broadcastsd_pd(_mm512_set1_pd(u2_[c]), 0xF0, _mm_set_sd(u3_[c]));
-      _mm512_storeu_pd(sums, _mm512_fmadd_pd(a, w, _mm512_loadu_pd(sums)));
-      _mm512_storeu_pd(sums + 8, _mm512_fmadd_pd(b, w, _mm512_loadu_pd(sums + 8)));
-    }
-#else
+    // Four 4-wide multiply-adds per pixel: measured a little faster than two 8-wide ones with
+    // their lane broadcasts (which compete for the shuffle port with the passes' other work).
     for (int c = 0; c < m; ++c) {
       Scalar* sums = base + pair_[c];
       const Weights4 w = Eigen::Map<const Weights4>(&w_[4 * c]);
@@ -183,7 +173,6 @@ class HistogramPass {
       Eigen::Map<Weights4>(sums + 8) += u2_[c] * w;
       Eigen::Map<Weights4>(sums + 12) += u3_[c] * w;
     }
-#endif
   }
 
   /// The direct binning, for more than kMaxPairBins bins.
