@@ -268,7 +268,7 @@ class GroupedScores {
     for (int fb = 0; fb < nb_; ++fb) {
       int p = bins.group[fb];
       const int end = bins.group[fb + 1];
-#if defined(__AVX512F__)
+#if defined(__AVX512F__) && defined(__AVX512DQ__)
       if (nb_ <= 8) p = run_avx512<false>(fb, p, end, ibar, bins, scores);
       if (nb_ > 8 && nb_ <= 16) p = run_avx512<true>(fb, p, end, ibar, bins, scores);
 #endif
@@ -292,7 +292,7 @@ class GroupedScores {
   Scalar* coefficients(int fb, int i) { return table_ + (fb * kCoefficients + i) * lanes_; }
   const Scalar* coefficients(int fb, int i) const { return table_ + (fb * kCoefficients + i) * lanes_; }
 
-#if defined(__AVX512F__)
+#if defined(__AVX512F__) && defined(__AVX512DQ__)  // DQ: the 64-bit integer conversions
   /// The group's whole vectors of 8 pixels from place p on; returns the first place left.
   /// kTwo: the tables span two registers (9 to 16 bins).
   template <bool kTwo>
@@ -837,7 +837,7 @@ void ReferenceBins::group_by_first(int n_bins) {
   std::vector<int> next(group.begin(), group.end() - 1);
   sorted.resize(first.size());
   rank.resize(first.size());
-  t_sorted.assign(first.size() + 8, 0.0);
+  t_sorted.resize(first.size());
   for (int k = 0; k < n; ++k) {
     const int p = next[first[k]]++;
     sorted[p] = k;

@@ -54,7 +54,7 @@ struct ReferenceBins {
   /// The pixels grouped by `first` (a stable counting sort, so row-major inside
   /// a group), for the gradient's scores: place p holds pixel sorted[p], the
   /// group of bin f is [group[f], group[f + 1]), pixel k sits at rank[k], and
-  /// t_sorted[p] = t[sorted[p]] (padded by 8 values). Empty until group() is called.
+  /// t_sorted[p] = t[sorted[p]]. Empty until group_by_first() is called.
   std::vector<int> sorted;
   std::vector<int> rank;
   std::vector<int> group;
