@@ -648,8 +648,6 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
         src.row_gradient(run, k0, pixel_scores + k0, grad);
         k0 += run.count;
       }
-      for (int d = 0; d < 6; ++d) out.gradient[d] = grad[d] * scale * inv_n;
-      return out;
     }
   }
   std::vector<RowVector6> dp(with_hessian ? h.joint.size() : 0, RowVector6::Zero());
@@ -671,7 +669,7 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
     }
   }
 
-  if (!by_rows) {
+  if (!by_rows && !grouped) {
     Eigen::Index k0 = 0;
     for (const PixelRun& run : src.runs()) {
       const Scalar* values = src.values(run);
