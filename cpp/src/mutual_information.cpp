@@ -636,9 +636,7 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
 
   const std::vector<Scalar> g = log_ratio_table(h);
   const bool full = kind == HessianKind::kFull;
-  const Scalar inv_n = 1.0 / static_cast<Scalar>(n);
   Scalar grad[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-  std::vector<Scalar> scores;
   if constexpr (Source::kRowGradient) {
     if (grouped) {
       Scalar* pixel_scores = ibar + n;
@@ -658,6 +656,7 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
     if (with_hessian && n_bins <= kMaxPairBins && src.inv_depth == nullptr) {
       by_rows = true;
       CameraRowHessian rows(g, h, full);
+      std::vector<Scalar> scores;
       Eigen::Index k0 = 0;
       for (const PixelRun& run : src.runs()) {
         scores.resize(static_cast<std::size_t>(run.count));
@@ -702,6 +701,7 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
     }
   }
 
+  const Scalar inv_n = 1.0 / static_cast<Scalar>(n);
   for (int d = 0; d < 6; ++d) out.gradient[d] = grad[d] * scale * inv_n;
   if (!with_hessian) return out;
 
@@ -889,7 +889,7 @@ MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>&
   ref_values.reserve(static_cast<std::size_t>(pixels_.size()));
   for_each_pixel(pixels_, [&](int r, int c) { ref_values.push_back(reference_(r, c)); });
   bins_ = ReferenceBins(pixels_.size(), [&](Eigen::Index k) { return ref_values[k]; }, n_bins);
-  bins_.group_by_first(n_bins);
+  if (n_bins <= kMaxPairBins) bins_.group_by_first(n_bins);  // only the per-pair gradient pass uses it
   if (depth_map) {
     if (depth_map->rows() != reference.rows() || depth_map->cols() != reference.cols()) {
       throw std::invalid_argument("depth: a depth map must have the reference's shape");
