@@ -108,6 +108,7 @@ class HistogramPass {
   /// place in the grouped order (ReferenceBins::rank) for GroupedScores.
   void add(const Scalar* values, int count, const ReferenceBins& bins, Eigen::Index k0,
            Scalar* grouped = nullptr) {
+    out_of_range_ |= mivs::out_of_range(values, count);  // in cache for the pass below
     if (!pairs_) {
       for (int c = 0; c < count; ++c) add_direct(values[c], bins.first[k0 + c], bins.t[k0 + c]);
       return;
@@ -136,6 +137,10 @@ class HistogramPass {
       add_moments(m);
     }
   }
+
+  /// Whether a value added was not in [0, 255] (NaN and inf included); the
+  /// histogram is then meaningless, but the pass stayed in bounds (bin_position).
+  bool out_of_range() const { return out_of_range_ != 0; }
 
   /// The normalised histogram of the `count` pixels added.
   JointHistogram finish(Eigen::Index count) {
@@ -196,12 +201,15 @@ class HistogramPass {
   std::vector<Scalar> storage_;
   Scalar* partial_;
   Scalar scale_;
+  std::uint64_t out_of_range_ = 0;
   alignas(64) int pair_[kChunk];
   alignas(64) Scalar u0_[kChunk], u1_[kChunk], u2_[kChunk], u3_[kChunk], w_[4 * kChunk], ibar_[kChunk];
 };
 
 /// The joint histogram of a source's pixels against the reference's bins; with
 /// `grouped`, also every pixel's Ibar in the grouped order (HistogramPass::add).
+/// The pass checks the values it reads: when one is out of range,
+/// src.reject_values() throws the error that names it.
 template <class Source>
 JointHistogram joint_histogram(const Source& src, const ReferenceBins& bins, int n_bins,
                                Scalar* grouped = nullptr) {
@@ -211,6 +219,7 @@ JointHistogram joint_histogram(const Source& src, const ReferenceBins& bins, int
     pass.add(src.values(run), run.count, bins, k0, grouped);
     k0 += run.count;
   }
+  if (pass.out_of_range()) src.reject_values();
   return pass.finish(src.size());
 }
 
@@ -305,11 +314,10 @@ class GroupedScores {
     auto lookup = [&](int i, __m512i fa) MIVS_ALWAYS_INLINE {
       return kTwo ? _mm512_permutex2var_pd(lo[i], fa, hi[i]) : _mm512_permutexvar_pd(fa, lo[i]);
     };
-    const __m512d zero = _mm512_setzero_pd(), top = _mm512_set1_pd(nb_);
     const __m512i last = _mm512_set1_epi64(nb_ - 1);
     for (; p + 8 <= end; p += 8) {
-      // bin_position, 8 pixels at once (ibar is already clamped; the clamp keeps it so)
-      const __m512d v = _mm512_min_pd(_mm512_max_pd(_mm512_loadu_pd(ibar + p), zero), top);
+      // bin_position, 8 pixels at once: the histogram pass stored ibar clamped to [0, nb]
+      const __m512d v = _mm512_loadu_pd(ibar + p);
       const __m512i fa = _mm512_min_epi64(_mm512_cvttpd_epi64(v), last);
       const __m512d t = _mm512_sub_pd(v, _mm512_cvtepi64_pd(fa));
       const __m512d ts = _mm512_loadu_pd(&bins.t_sorted[p]);
@@ -739,6 +747,9 @@ struct ArraySource {
 
   static constexpr bool kRowGradient = false;
 
+  /// Throws for the first value out of [0, 255] (mi_derivatives checks them before).
+  void reject_values() const { check_intensities(a.transpose(), "image"); }
+
   Eigen::Index size() const { return a.size(); }
   const std::vector<PixelRun>& runs() const { return all; }
   const Scalar* values(const PixelRun& /*run*/) const { return a.data(); }
@@ -759,7 +770,8 @@ struct ArraySource {
 struct CameraSource {
   CameraSource(const ImageRef& image, const PixelSet& pixels, const Intrinsics& cam, Scalar inv_z,
                const std::vector<Scalar>& inv_depth, int n_bins)
-      : img(image.data()),
+      : image(image),
+        img(image.data()),
         stride(image.outerStride()),
         pixels(pixels),
         cam(cam),
@@ -769,6 +781,7 @@ struct CameraSource {
         inv_depth(inv_depth.empty() ? nullptr : inv_depth.data()),
         scale(n_bins / kMaxIntensity) {}
 
+  const ImageRef& image;
   const Scalar* img;
   Eigen::Index stride;
   const PixelSet& pixels;
@@ -778,6 +791,10 @@ struct CameraSource {
   Scalar scale;  // Nc / 255
 
   Scalar inv_z_of(Eigen::Index k) const { return inv_depth != nullptr ? inv_depth[k] : inv_z; }
+
+  /// Throws for the first pixel out of [0, 255]: the passes check the set's pixels
+  /// as they read them, MIKernel::check_image the others.
+  void reject_values() const { check_intensities(image, "image"); }
 
   Eigen::Index size() const { return pixels.size(); }
   const std::vector<PixelRun>& runs() const { return pixels.runs(); }
@@ -910,7 +927,7 @@ void MIKernel::check_image(const ImageRef& image) const {
                                 std::to_string(reference_.rows()) + ", " +
                                 std::to_string(reference_.cols()) + ")");
   }
-  check_intensities(image, "image");
+  check_intensities_outside(image, pixels_, "image");  // the passes check the others (joint_histogram)
 }
 
 Scalar MIKernel::value(const ImageRef& image) const {

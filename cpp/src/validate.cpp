@@ -20,23 +20,10 @@ std::string format(Scalar v) {
 }  // namespace
 
 void check_intensities(const ImageRef& image, const char* name) {
-  // A branch-free scan on the bit patterns: for doubles, 0 <= v <= 255 holds
-  // exactly when the pattern, read as an unsigned integer, is at most that of
-  // 255 (negative values have the sign bit, NaN and inf the largest exponents),
-  // or when v is -0. The search for the culprit runs only on failure.
-  std::uint64_t top, negative_zero;
-  const Scalar top_value = kMaxIntensity, minus_zero = -0.0;
-  std::memcpy(&top, &top_value, sizeof top);
-  std::memcpy(&negative_zero, &minus_zero, sizeof negative_zero);
+  // out_of_range on each row; the search for the culprit runs only on failure
   for (Eigen::Index r = 0; r < image.rows(); ++r) {
     const Scalar* row = image.data() + r * image.outerStride();
-    std::uint64_t bad = 0;
-    for (Eigen::Index c = 0; c < image.cols(); ++c) {
-      std::uint64_t bits;
-      std::memcpy(&bits, row + c, sizeof bits);
-      bad |= static_cast<std::uint64_t>(bits > top) & static_cast<std::uint64_t>(bits != negative_zero);
-    }
-    if (bad == 0) continue;
+    if (out_of_range(row, static_cast<int>(image.cols())) == 0) continue;
     for (Eigen::Index c = 0; c < image.cols(); ++c) {
       const Scalar v = row[c];
       const std::string where = " at (" + std::to_string(r) + ", " + std::to_string(c) + ")";
@@ -46,6 +33,23 @@ void check_intensities(const ImageRef& image, const char* name) {
       }
     }
   }
+}
+
+void check_intensities_outside(const ImageRef& image, const PixelSet& pixels, const char* name) {
+  std::uint64_t bad = 0;
+  Eigen::Index r = 0, c = 0;  // the first pixel not yet checked or covered
+  auto gap_to = [&](Eigen::Index row, Eigen::Index col) {  // checks [(r, c), (row, col)) in row-major order
+    for (; r < row; ++r, c = 0) {
+      bad |= out_of_range(image.data() + r * image.outerStride() + c, static_cast<int>(image.cols() - c));
+    }
+    bad |= out_of_range(image.data() + r * image.outerStride() + c, static_cast<int>(col - c));
+  };
+  for (const PixelRun& run : pixels.runs()) {
+    gap_to(run.row, run.col);
+    c = run.col + run.count;
+  }
+  if (image.rows() > 0) gap_to(image.rows() - 1, image.cols());
+  if (bad != 0) check_intensities(image, name);
 }
 
 void check_intrinsics(const Intrinsics& camera) {

@@ -96,6 +96,36 @@ def test_the_kernel_checks_its_own_inputs():
         mivs._core.mi_derivatives(np.ones(4), np.ones(4), np.full((4, 6), np.nan))
 
 
+@pytest.mark.parametrize("bins", [8, 48])  # the per-pair and the direct histogram pass
+@pytest.mark.parametrize("masked", [False, True])
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf, -1.0, 255.5])
+def test_the_kernel_finds_a_bad_pixel_wherever_it_is(rng, bins, masked, value):
+    """The passes check the pixels they sum over as they read them and the kernel
+    the others (border, masked out) up front: each place is caught, with its name,
+    by every entry point, and the kernel is unharmed afterwards."""
+    h, w = 24, 32
+    ref, img = smooth_random_image(rng, (h, w)), smooth_random_image(rng, (h, w))
+    mask = np.ones((h, w), np.uint8)
+    if masked:
+        mask[5:9, 10:20] = 0
+    kernel = mivs._core.MIKernel(ref, mask if masked else None, px=40.0, py=40.0, u0=15.5, v0=11.5,
+                                 depth=1.0, bins=bins)
+    places = [(0, 0), (1, 7), (12, 16), (h - 3, w - 3), (h - 1, w - 1), (12, w - 2)]
+    if masked:
+        places.append((6, 12))  # masked out
+    expected = (kernel.value(img), kernel.derivatives(img, kind="none").gradient)
+    for r, c in places:
+        bad = img.copy()
+        bad[r, c] = value
+        where = rf"at \({r}, {c}\)"
+        for call in (kernel.value, kernel.histogram, lambda a: kernel.derivatives(a, kind="none"),
+                     lambda a: kernel.derivatives(a, kind="full")):
+            with pytest.raises(ValueError, match=rf"^image: .*{where}"):
+                call(bad)
+    assert kernel.value(img) == expected[0]
+    np.testing.assert_array_equal(kernel.derivatives(img, kind="none").gradient, expected[1])
+
+
 def test_bad_fovy():
     with pytest.raises(ValueError, match="fovy_deg"):
         mivs.CameraIntrinsics.from_fovy(0.0, 320, 240)

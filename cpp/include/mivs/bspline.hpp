@@ -50,7 +50,9 @@ struct BinPosition {
 };
 
 inline BinPosition bin_position(Scalar ibar, int n_bins) {
-  ibar = std::min(std::max(ibar, Scalar{0}), static_cast<Scalar>(n_bins));  // branch-free, unlike std::clamp
+  // branch-free, unlike std::clamp; max(0, NaN) is 0, so a NaN lands in bin 0 (the passes
+  // read before they check, validate.hpp: out_of_range, and must stay in bounds)
+  ibar = std::min(std::max(Scalar{0}, ibar), static_cast<Scalar>(n_bins));
   const int b = std::min(static_cast<int>(ibar), n_bins - 1);
   return {b, ibar - b};
 }

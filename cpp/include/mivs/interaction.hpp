@@ -6,6 +6,10 @@
 /// types.hpp: (v, w) in the camera frame, pose update w_T_c <- w_T_c expm(v).
 #pragma once
 
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
 #include "mivs/types.hpp"
 
 namespace mivs {
@@ -66,6 +70,30 @@ inline void row_moments(const Scalar* p, Eigen::Index stride, int count, const S
     }
   };
   int c = 0;
+#if defined(__AVX512F__)
+  if constexpr (!kDepthMap && kLanes == 8) {
+    // the same sums, lane l of each register holding acc[.][l]: the compiler's own
+    // code for the loop below keeps 4-wide halves and forms x from integers
+    __m512d s[kSums];
+    for (int j = 0; j < kSums; ++j) s[j] = _mm512_setzero_pd();
+    const __m512d step = _mm512_set1_pd(kLanes), scale = _mm512_set1_pd(inv_px), origin = _mm512_set1_pd(x0);
+    __m512d column = _mm512_set_pd(7, 6, 5, 4, 3, 2, 1, 0);  // c + l, exact
+    for (; c + kLanes <= count; c += kLanes, column = _mm512_add_pd(column, step)) {
+      const __m512d x = _mm512_fmadd_pd(column, scale, origin);
+      const __m512d w = _mm512_loadu_pd(a + c);
+      const __m512d ac = _mm512_mul_pd(w, _mm512_sub_pd(_mm512_loadu_pd(p + c + 1), _mm512_loadu_pd(p + c - 1)));
+      const __m512d bc =
+          _mm512_mul_pd(w, _mm512_sub_pd(_mm512_loadu_pd(p + c + stride), _mm512_loadu_pd(p + c - stride)));
+      const __m512d acx = _mm512_mul_pd(ac, x);
+      s[0] = _mm512_add_pd(s[0], ac);
+      s[1] = _mm512_add_pd(s[1], bc);
+      s[2] = _mm512_add_pd(s[2], acx);
+      s[3] = _mm512_fmadd_pd(bc, x, s[3]);
+      s[4] = _mm512_fmadd_pd(acx, x, s[4]);
+    }
+    for (int j = 0; j < kSums; ++j) _mm512_storeu_pd(acc[j], s[j]);
+  }
+#endif
   for (; c + kLanes <= count; c += kLanes) {
     for (int l = 0; l < kLanes; ++l) add(c + l, l);
   }

@@ -124,6 +124,8 @@ class MIKernel {
   Scalar depth() const { return depth_; }
 
  private:
+  /// The shape, and the intensities of the pixels outside the set; the passes
+  /// check those inside as they read them (joint_histogram).
   void check_image(const ImageRef& image) const;
 
   RowMatrixXd reference_;
