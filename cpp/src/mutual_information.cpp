@@ -132,9 +132,8 @@ class HistogramPass {
         const int* place = &bins.rank[k0 + c0];
         for (int c = 0; c < m; ++c) grouped[place[c]] = ibar_[c];
       }
-      bernstein3_interleaved(&bins.t[k0 + c0], m, w_);
       // the moments u u*^T of pair (fa, fb); pixel c into partial sum c mod kCopies
-      add_moments(m);
+      add_moments(m, &bins.t[k0 + c0]);
     }
   }
 
@@ -165,11 +164,27 @@ class HistogramPass {
 
  private:
   /// sums[pair_[c] ...] += bernstein3(current) bernstein3(reference)^T (16 values, row-major) for
-  /// the chunk's m pixels; w_: the reference pixels' bernstein3.
-  void add_moments(int m) {
+  /// the chunk's m pixels; tb: the reference pixels' offsets t*.
+  void add_moments(int m, const Scalar* tb) {
     Scalar* base = partial_;
-    // Four 4-wide multiply-adds per pixel: measured a little faster than two 8-wide ones with
-    // their lane broadcasts (which compete for the shuffle port with the passes' other work).
+#if defined(__AVX2__)
+    // Four 4-wide multiply-adds per pixel (measured a little faster than two 8-wide ones with
+    // their lane broadcasts), the reference's weights formed in the register from t*:
+    // (s, s, t, t)^2 (s, t, s, t) = bernstein3(t*), rounded as bernstein3 rounds it, in
+    // place of a transposition of four pixels' weights through memory (~5 % less time).
+    const __m256d one = _mm256_set1_pd(1.0);
+    for (int c = 0; c < m; ++c) {
+      Scalar* sums = base + pair_[c];
+      const __m256d t = _mm256_broadcast_sd(tb + c), s = _mm256_sub_pd(one, t);
+      const __m256d a = _mm256_blend_pd(s, t, 0b1100), b = _mm256_blend_pd(s, t, 0b1010);
+      const __m256d w = _mm256_mul_pd(_mm256_mul_pd(a, a), b);
+      _mm256_store_pd(sums, _mm256_fmadd_pd(_mm256_set1_pd(u0_[c]), w, _mm256_load_pd(sums)));
+      _mm256_store_pd(sums + 4, _mm256_fmadd_pd(_mm256_set1_pd(u1_[c]), w, _mm256_load_pd(sums + 4)));
+      _mm256_store_pd(sums + 8, _mm256_fmadd_pd(_mm256_set1_pd(u2_[c]), w, _mm256_load_pd(sums + 8)));
+      _mm256_store_pd(sums + 12, _mm256_fmadd_pd(_mm256_set1_pd(u3_[c]), w, _mm256_load_pd(sums + 12)));
+    }
+#else
+    bernstein3_interleaved(tb, m, w_);
     for (int c = 0; c < m; ++c) {
       Scalar* sums = base + pair_[c];
       const Weights4 w = Eigen::Map<const Weights4>(&w_[4 * c]);
@@ -178,6 +193,7 @@ class HistogramPass {
       Eigen::Map<Weights4>(sums + 8) += u2_[c] * w;
       Eigen::Map<Weights4>(sums + 12) += u3_[c] * w;
     }
+#endif
   }
 
   /// The direct binning, for more than kMaxPairBins bins.
