@@ -168,8 +168,8 @@ class HistogramPass {
   void add_moments(int m, const Scalar* tb) {
     Scalar* base = partial_;
 #if defined(__AVX2__)
-    // Four 4-wide multiply-adds per pixel (measured a little faster than two 8-wide ones with
-    // their lane broadcasts), the reference's weights formed in the register from t*:
+    // Four 4-wide multiply-adds per pixel (two 8-wide ones with their lane broadcasts, half
+    // the stores, measured the same), the reference's weights formed in the register from t*:
     // (s, s, t, t)^2 (s, t, s, t) = bernstein3(t*), rounded as bernstein3 rounds it, in
     // place of a transposition of four pixels' weights through memory (~5 % less time).
     const __m256d one = _mm256_set1_pd(1.0);
