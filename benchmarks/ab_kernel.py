@@ -99,8 +99,10 @@ def export_cpp(rev: str | None, dest: Path) -> None:
         shutil.copytree(ROOT / "cpp", dest / "cpp")
         return
     dest.mkdir(parents=True, exist_ok=True)
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "cpp"], check=True, capture_output=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "cpp"], capture_output=True)
+    if archive.returncode != 0:
+        raise ValueError(f"{rev!r} is not a revision of this repository with a cpp/ folder")
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive.stdout, check=True)
 
 
 def eigen_include() -> str:
@@ -146,8 +148,11 @@ def main(argv=None):
     img = mivs.prefilter(scene.render(mivs.pose_from_offset(w_T_cd, [0.03, -0.02, 0.02, 2.0, -1.0, 3.0])))
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        export_cpp(args.old, work / "old")
-        export_cpp(args.new, work / "new")
+        for flag, rev, dest in (("--old", args.old, "old"), ("--new", args.new, "new")):
+            try:
+                export_cpp(rev, work / dest)
+            except ValueError as err:
+                ap.error(f"{flag}: {err}")
         exe = build(work, {"a": work / "old", "b": work / "new"})
         ref.tofile(work / "ref.bin")
         img.tofile(work / "img.bin")
