@@ -108,8 +108,8 @@ class HistogramPass {
   /// place in the grouped order (ReferenceBins::rank) for GroupedScores.
   void add(const Scalar* values, int count, const ReferenceBins& bins, Eigen::Index k0,
            Scalar* grouped = nullptr) {
-    out_of_range_ |= mivs::out_of_range(values, count);  // in cache for the pass below
     if (!pairs_) {
+      out_of_range_ |= mivs::out_of_range(values, count);  // in cache for the pass below
       for (int c = 0; c < count; ++c) add_direct(values[c], bins.first[k0 + c], bins.t[k0 + c]);
       return;
     }
@@ -118,7 +118,12 @@ class HistogramPass {
     for (int c0 = 0; c0 < count; c0 += kChunk) {
       const int m = std::min(kChunk, count - c0);
       // bin positions and bernstein3 of a chunk of current pixels, SIMD across pixels
-      for (int c = 0; c < m; ++c) {
+      int c = 0;
+#if defined(__AVX512F__) && defined(__AVX512DQ__)
+      c = prologue_avx512(values + c0, m, &bins.first[k0 + c0], nb, copy_stride);
+#endif
+      out_of_range_ |= mivs::out_of_range(values + c0 + c, m - c);  // the pixels it left
+      for (; c < m; ++c) {
         const BinPosition a = bin_position(values[c0 + c] * scale, nb);
         const Scalar t = a.t, s = 1.0 - t;
         pair_[c] = 16 * (a.first * nb + bins.first[k0 + c0 + c]) + (c % kCopies) * copy_stride;
@@ -136,6 +141,42 @@ class HistogramPass {
       add_moments(m, &bins.t[k0 + c0]);
     }
   }
+
+#if defined(__AVX512F__) && defined(__AVX512DQ__)
+  /// The loop below for the chunk's whole vectors of 8 pixels; returns the first pixel left.
+  int prologue_avx512(const Scalar* values, int m, const int* fb, int nb, int copy_stride) {
+    const __m512d sc = _mm512_set1_pd(scale_), top = _mm512_set1_pd(nb), one = _mm512_set1_pd(1.0);
+    const __m512d zero = _mm512_setzero_pd();
+    const __m256i last = _mm256_set1_epi32(nb - 1), nbv = _mm256_set1_epi32(nb);
+    const __m256i copy = _mm256_mullo_epi32(_mm256_setr_epi32(0, 1, 2, 3, 0, 1, 2, 3), _mm256_set1_epi32(copy_stride));
+    static_assert(kCopies == 4 && kChunk % 8 == 0, "the copy pattern repeats every 8 pixels");
+    // out_of_range: as unsigned integers, the values above 255 and below -0.0 (NaN, inf included)
+    const __m512i top_bits = _mm512_castpd_si512(_mm512_set1_pd(kMaxIntensity));
+    const __m512i minus_zero = _mm512_castpd_si512(_mm512_set1_pd(-0.0));
+    __mmask8 bad = 0;
+    int c = 0;
+    for (; c + 8 <= m; c += 8) {
+      const __m512d raw = _mm512_loadu_pd(values + c);
+      const __m512i bits = _mm512_castpd_si512(raw);
+      bad |= _mm512_mask_cmpneq_epu64_mask(_mm512_cmpgt_epu64_mask(bits, top_bits), bits, minus_zero);
+      // max(v, 0) is 0 for a NaN, as in bin_position
+      const __m512d v = _mm512_min_pd(_mm512_max_pd(_mm512_mul_pd(raw, sc), zero), top);
+      const __m256i fa = _mm256_min_epi32(_mm512_cvttpd_epi32(v), last);
+      const __m512d t = _mm512_sub_pd(v, _mm512_cvtepi32_pd(fa)), s = _mm512_sub_pd(one, t);
+      const __m512d ss = _mm512_mul_pd(s, s);
+      _mm512_store_pd(u0_ + c, _mm512_mul_pd(ss, s));
+      _mm512_store_pd(u1_ + c, _mm512_mul_pd(ss, t));
+      _mm512_store_pd(u2_ + c, _mm512_mul_pd(_mm512_mul_pd(s, t), t));
+      _mm512_store_pd(u3_ + c, _mm512_mul_pd(_mm512_mul_pd(t, t), t));
+      _mm512_store_pd(ibar_ + c, v);  // = fa + t exactly
+      const __m256i f = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(fb + c));
+      const __m256i pair = _mm256_add_epi32(_mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(fa, nbv), f), 4), copy);
+      _mm256_store_si256(reinterpret_cast<__m256i*>(pair_ + c), pair);
+    }
+    out_of_range_ |= bad;
+    return c;
+  }
+#endif
 
   /// Whether a value added was not in [0, 255] (NaN and inf included); the
   /// histogram is then meaningless, but the pass stayed in bounds (bin_position).
@@ -173,6 +214,7 @@ class HistogramPass {
     // (s, s, t, t)^2 (s, t, s, t) = bernstein3(t*), rounded as bernstein3 rounds it, in
     // place of a transposition of four pixels' weights through memory (~5 % less time).
     const __m256d one = _mm256_set1_pd(1.0);
+#pragma GCC unroll 4
     for (int c = 0; c < m; ++c) {
       Scalar* sums = base + pair_[c];
       const __m256d t = _mm256_broadcast_sd(tb + c), s = _mm256_sub_pd(one, t);
@@ -406,8 +448,8 @@ class CameraRowHessian {
   /// Adds one run's terms: dp moments, the second-order sum into `second` (upper
   /// triangle, unnormalised) and its scores into scores[0 .. count).
   template <class Source>
-  void add_run(const Source& src, const PixelRun& run, const int* fb, const Scalar* tb, Scalar* scores,
-               Matrix6& second) {
+  MIVS_FLATTEN void add_run(const Source& src, const PixelRun& run, const int* fb, const Scalar* tb,
+                            Scalar* scores, Matrix6& second) {
     const Scalar* p = src.values(run);
     const Eigen::Index stride = src.stride;
     const Scalar px = src.cam.px, py = src.cam.py, sc = src.scale, iz = src.inv_z;

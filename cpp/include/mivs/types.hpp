@@ -23,6 +23,16 @@
 #define MIVS_ALWAYS_INLINE
 #endif
 
+/// For the per-pixel loops written with Eigen's small fixed-size expressions:
+/// inlines every call in the function, so that a change elsewhere in the file
+/// cannot tip the compiler's inlining budget into one call per Eigen operator
+/// and pixel (which made the full Hessian 2.5x slower).
+#if defined(__GNUC__) && !defined(__clang__)
+#define MIVS_FLATTEN __attribute__((flatten))
+#else
+#define MIVS_FLATTEN
+#endif
+
 namespace mivs {
 
 using Scalar = double;
