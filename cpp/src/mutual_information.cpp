@@ -120,9 +120,11 @@ class HistogramPass {
       // bin positions and bernstein3 of a chunk of current pixels, SIMD across pixels
       int c = 0;
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
-      c = prologue_avx512(values + c0, m, &bins.first[k0 + c0], nb, copy_stride);
+      c = prologue_avx512(values + c0, m, &bins.first[k0 + c0], nb, copy_stride,
+                          grouped, grouped != nullptr ? &bins.rank[k0 + c0] : nullptr);
 #endif
       out_of_range_ |= mivs::out_of_range(values + c0 + c, m - c);  // the pixels it left
+      const int c_left = c;
       for (; c < m; ++c) {
         const BinPosition a = bin_position(values[c0 + c] * scale, nb);
         const Scalar t = a.t, s = 1.0 - t;
@@ -135,7 +137,7 @@ class HistogramPass {
       }
       if (grouped != nullptr) {
         const int* place = &bins.rank[k0 + c0];
-        for (int c = 0; c < m; ++c) grouped[place[c]] = ibar_[c];
+        for (int q = c_left; q < m; ++q) grouped[place[q]] = ibar_[q];
       }
       // the moments u u*^T of pair (fa, fb); pixel c into partial sum c mod kCopies
       add_moments(m, &bins.t[k0 + c0]);
@@ -143,8 +145,11 @@ class HistogramPass {
   }
 
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
-  /// The loop below for the chunk's whole vectors of 8 pixels; returns the first pixel left.
-  int prologue_avx512(const Scalar* values, int m, const int* fb, int nb, int copy_stride) {
+  /// The loop of add() for the chunk's whole vectors of 8 pixels, with the check of
+  /// out_of_range (validate.hpp) on the same loads; returns the first pixel left.
+  /// The compiler's own vectorisation of that loop took ~5 % more time for the MI.
+  int prologue_avx512(const Scalar* values, int m, const int* fb, int nb, int copy_stride, Scalar* grouped,
+                      const int* place) {
     const __m512d sc = _mm512_set1_pd(scale_), top = _mm512_set1_pd(nb), one = _mm512_set1_pd(1.0);
     const __m512d zero = _mm512_setzero_pd();
     const __m256i last = _mm256_set1_epi32(nb - 1), nbv = _mm256_set1_epi32(nb);
@@ -168,7 +173,9 @@ class HistogramPass {
       _mm512_store_pd(u1_ + c, _mm512_mul_pd(ss, t));
       _mm512_store_pd(u2_ + c, _mm512_mul_pd(_mm512_mul_pd(s, t), t));
       _mm512_store_pd(u3_ + c, _mm512_mul_pd(_mm512_mul_pd(t, t), t));
-      _mm512_store_pd(ibar_ + c, v);  // = fa + t exactly
+      if (grouped != nullptr) {  // v = fa + t exactly
+        _mm512_i32scatter_pd(grouped, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(place + c)), v, 8);
+      }
       const __m256i f = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(fb + c));
       const __m256i pair = _mm256_add_epi32(_mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(fa, nbv), f), 4), copy);
       _mm256_store_si256(reinterpret_cast<__m256i*>(pair_ + c), pair);
@@ -214,7 +221,7 @@ class HistogramPass {
     // (s, s, t, t)^2 (s, t, s, t) = bernstein3(t*), rounded as bernstein3 rounds it, in
     // place of a transposition of four pixels' weights through memory (~5 % less time).
     const __m256d one = _mm256_set1_pd(1.0);
-#pragma GCC unroll 4
+#pragma GCC unroll 4  // ~3 % less time for the MI value (paired runs)
     for (int c = 0; c < m; ++c) {
       Scalar* sums = base + pair_[c];
       const __m256d t = _mm256_broadcast_sd(tb + c), s = _mm256_sub_pd(one, t);

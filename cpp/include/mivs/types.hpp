@@ -26,7 +26,8 @@
 /// For the per-pixel loops written with Eigen's small fixed-size expressions:
 /// inlines every call in the function, so that a change elsewhere in the file
 /// cannot tip the compiler's inlining budget into one call per Eigen operator
-/// and pixel (which made the full Hessian 2.5x slower).
+/// and pixel (seen once: unrolling other loops of the file made the full
+/// Hessian 2.5x slower that way).
 #if defined(__GNUC__) && !defined(__clang__)
 #define MIVS_FLATTEN __attribute__((flatten))
 #else
