@@ -91,6 +91,10 @@ inline void bernstein3_interleaved(const Scalar* t, int m, Scalar* out) {
 class HistogramPass {
  public:
   static constexpr int kCopies = 4;
+  /// Pixels per chunk of this pass (the Hessians' pass keeps kChunk = 64): fewer chunks
+  /// per row, each with its loop set-ups and remainders; 128 took 4-7 % less time for
+  /// the MI value than 64 in paired runs (1-3 % for MI + gradient), 256 no less.
+  static constexpr int kChunk = 128;
 
   explicit HistogramPass(int n_bins)
       : hist_(n_bins),
