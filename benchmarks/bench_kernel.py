@@ -87,6 +87,25 @@ def median_ms(fn, repeat):
     return 1e3 * statistics.median(times)
 
 
+def paired_ratio(slow, fast, rounds, batch=50):
+    """Median over rounds of time(slow) / median time(fast), each round timing one call
+    of `slow` and then `batch` calls of `fast`: both sides see the same load of the
+    moment, which separate medians taken seconds apart on a shared machine do not."""
+    slow(), fast()  # warm-up
+    ratios = []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        slow()
+        t_slow = time.perf_counter() - t0
+        fast_times = []
+        for _ in range(batch):
+            t0 = time.perf_counter()
+            fast()
+            fast_times.append(time.perf_counter() - t0)
+        ratios.append(t_slow / statistics.median(fast_times))
+    return statistics.median(ratios)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=200)
@@ -137,7 +156,10 @@ def main(argv=None):
     for name, ms in rows:
         print(f"| {name} | {ms:.3f} |")
     grad = rows[1][1]
-    print(f"\nratio NumPy (bincount) / kernel, MI + gradient: {numpy_ms / grad:.0f}x")
+    paired = paired_ratio(lambda: numpy_grad(pimg), lambda: kernel.derivatives(pimg, kind="none"),
+                          max(n // 10, 5))
+    print(f"\nratio NumPy (bincount) / kernel, MI + gradient: {numpy_ms / grad:.0f}x "
+          f"(of the medians above); {paired:.0f}x (median of {max(n // 10, 5)} paired rounds)")
     print(f"ratio NumPy test oracle / kernel, MI + gradient: {oracle / grad:.0f}x")
     print(f"ratio full Hessian / gradient: {rows[2][1] / grad:.1f}x")
 
