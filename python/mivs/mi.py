@@ -7,6 +7,8 @@ systems of the control laws.
 
 from __future__ import annotations
 
+import threading
+
 import cv2
 import numpy as np
 
@@ -52,9 +54,15 @@ def prefilter(image: np.ndarray, sigma: float = PREFILTER_SIGMA) -> np.ndarray:
     The result is clipped to [0, 255]: the kernel's weights sum to one only up to
     rounding, so a saturated image could otherwise come out at 255 + 3e-14.
     """
+    return _prefilter_into(image, sigma, None)
+
+
+def _prefilter_into(image: np.ndarray, sigma: float, out: np.ndarray | None) -> np.ndarray:
+    """prefilter(image, sigma), written into `out` when it is a float64 array of the
+    image's shape (a servo's buffer), else into a new array."""
     k = prefilter_size(sigma)
-    out = cv2.GaussianBlur(image, (k, k), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REPLICATE)
-    return np.clip(out, 0.0, 255.0, out=out)
+    dst = cv2.GaussianBlur(image, (k, k), dst=out, sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REPLICATE)
+    return np.clip(dst, 0.0, 255.0, out=dst)
 
 
 def mutual_information(image, reference, bins=8, prefilter=True, mask=None) -> float:
@@ -221,28 +229,36 @@ class MIServo:
         self._h_star.setflags(write=False)
         self._g_star = self._kernel.derivatives(self.reference, kind="none").gradient
         self._g_star.setflags(write=False)
-        self._last = None  # (raw image copy, prepared image, MI or None): see _prepare
+        # The last image (a copy of its values), its prepared version and its MI (or
+        # None): see _prepare. The buffers are reused from call to call, so the calls
+        # that use them hold the lock (calls on one servo from several threads run one
+        # at a time; the kernel itself releases the GIL).
+        self._lock = threading.Lock()
+        self._raw: np.ndarray | None = None
+        self._prepared: np.ndarray | None = None
+        self._value: float | None = None
+        self._cached = False
 
     # -- measurements ---------------------------------------------------------------
 
     def mutual_information(self, image) -> float:
         """MI(I, I*) over the servo's pixels."""
-        img = self._prepare(image)
-        last = self._last
-        if last[1] is img and last[2] is not None:
-            return last[2]
-        value = self._kernel.value(img)
-        self._remember(img, value)
-        return value
+        with self._lock:
+            img = self._prepare(image)
+            if self._value is None:
+                self._value = self._kernel.value(img)
+            return self._value
 
     def gradient(self, image) -> np.ndarray:
         """L_MI^T = dMI/dv, shape (6,) [DM11, eq. (16)]."""
-        return self._kernel.derivatives(self._prepare(image), kind="none").gradient
+        with self._lock:
+            return self._kernel.derivatives(self._prepare(image), kind="none").gradient
 
     def hessian(self, image, kind: str = "full") -> np.ndarray:
         """d2MI/dv2, shape (6, 6): "full" (exact, eqs. 17-20) or "approx" (eq. 22)."""
         as_choice(kind, "kind", ("full", "approx"))
-        return self._kernel.derivatives(self._prepare(image), kind=kind).hessian
+        with self._lock:
+            return self._kernel.derivatives(self._prepare(image), kind=kind).hessian
 
     @property
     def hessian_at_desired(self) -> np.ndarray:
@@ -269,11 +285,12 @@ class MIServo:
             (a ValueError) With ``hessian="current"`` or ``"approx"``, when that
             Hessian is singular at this image (e.g. a textureless image).
         """
-        img = self._prepare(image, reuse=False)  # a new image each call in a servo loop
         law = self.hessian_law
         kind = {"current": "full", "approx": "approx"}.get(law, "none")
-        d = self._kernel.derivatives(img, kind=kind)
-        self._remember(img, d.value)
+        with self._lock:
+            img = self._prepare(image, reuse=False)  # a new image each call in a servo loop
+            d = self._kernel.derivatives(img, kind=kind)
+            self._value = d.value
         g = d.gradient - self._g_star if self.debias else d.gradient
         if law == "none":
             return self.gain * g / np.linalg.norm(self._h_star, 2)
@@ -293,25 +310,30 @@ class MIServo:
         return _prefilter(image, self.prefilter_sigma) if self.prefilter else image
 
     def _prepare(self, image, reuse: bool = True) -> np.ndarray:
-        """The checked, prefiltered image. A servo loop asks for the velocity and
-        then the MI of the same image: the last image (compared by value, so an
-        array changed in place is not mistaken for it), its prefiltered version
-        and its MI are kept for that."""
-        last = self._last
-        if reuse and last is not None:
-            arr = np.asarray(image)
-            if arr.shape == last[0].shape and arr.dtype == last[0].dtype and np.array_equal(arr, last[0]):
-                return last[1]
+        """The checked, prefiltered image (the caller holds self._lock). A servo loop
+        asks for the velocity and then the MI of the same image: the last image
+        (compared by value, so an array changed in place is not mistaken for it), its
+        prefiltered version and its MI are kept for that, in buffers reused from call
+        to call (fresh 600 KB arrays at every call cost a page fault per 4 KiB: about
+        0.3 ms of a 0.8 ms velocity call at 320x240)."""
+        arr = np.asarray(image)
+        raw = self._raw
+        if reuse and self._cached and arr.shape == raw.shape and arr.dtype == raw.dtype \
+                and np.array_equal(arr, raw):
+            return self._prepared
         img = as_image(image, "image")
         same_shape(img, self.reference)
-        prepared = self._filter(img)
-        self._last = (np.array(image, copy=True), prepared, None)
-        return prepared
-
-    def _remember(self, prepared: np.ndarray, value: float) -> None:
-        last = self._last  # one read: another thread may have replaced it meanwhile
-        if last is not None and last[1] is prepared:
-            self._last = (last[0], prepared, value)
+        self._cached = False  # until both buffers hold this image
+        self._value = None
+        if self.prefilter:
+            self._prepared = _prefilter_into(img, self.prefilter_sigma, self._prepared)
+        else:
+            self._prepared = img
+        if raw is None or raw.shape != arr.shape or raw.dtype != arr.dtype:
+            raw = self._raw = np.empty_like(arr, order="C")
+        np.copyto(raw, arr)
+        self._cached = True
+        return self._prepared
 
     def __repr__(self) -> str:
         return (

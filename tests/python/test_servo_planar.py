@@ -93,3 +93,52 @@ def test_the_mi_of_the_last_velocity_image_is_reused_only_for_the_same_values(sc
     changed[40:80, 40:80] = 0.0
     assert servo.mutual_information(changed) == fresh.mutual_information(changed)
     assert servo.mutual_information(changed) != fresh.mutual_information(img)
+
+
+def test_the_reused_buffers_keep_only_the_last_image(scene, camera, desired_pose):
+    """The servo reuses its buffers from call to call: after a velocity call on another
+    image, or on the same values in another dtype or with another memory layout, every
+    result equals that of a fresh servo."""
+    ref = scene.render(desired_pose)
+    a = scene.render(mivs.pose_from_offset(desired_pose, START))
+    b = scene.render(mivs.pose_from_offset(desired_pose, [-0.02, 0.01, 0.0, 1.0, 2.0, -1.0]))
+    servo = mivs.MIServo(ref, camera)
+    fresh = {name: mivs.MIServo(ref, camera) for name in ("a", "b", "a8", "b8")}
+    a8, b8 = np.round(a).astype(np.uint8), np.round(b).astype(np.uint8)
+    for _ in range(2):
+        np.testing.assert_array_equal(servo.velocity(a), fresh["a"].velocity(a))
+        assert servo.mutual_information(a) == fresh["a"].mutual_information(a)
+        np.testing.assert_array_equal(servo.velocity(b8), fresh["b8"].velocity(b8))
+        assert servo.mutual_information(b8.astype(np.float64)) == fresh["b8"].mutual_information(b8)
+        assert servo.mutual_information(a8) == fresh["a8"].mutual_information(a8)
+        np.testing.assert_array_equal(servo.gradient(np.asfortranarray(b)), fresh["b"].gradient(b))
+        assert servo.mutual_information(b) == fresh["b"].mutual_information(b)
+    with pytest.raises(ValueError, match="image"):
+        servo.velocity(np.full_like(a, np.nan))
+    assert servo.mutual_information(a) == fresh["a"].mutual_information(a)
+
+
+def test_one_servo_shared_by_threads_gives_the_sequential_results(scene, camera, desired_pose):
+    """Calls on one servo from several threads run one at a time on its buffers: each
+    result equals the one computed alone."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    ref = scene.render(desired_pose)
+    images = [scene.render(mivs.pose_from_offset(desired_pose, [0.01 * i, -0.01, 0.0, 0.5 * i, 1.0, 0.0]))
+              for i in range(4)]
+    alone = mivs.MIServo(ref, camera)
+    expected = [(alone.velocity(im), alone.mutual_information(im)) for im in images]
+    shared = mivs.MIServo(ref, camera)
+
+    def work(i):
+        out = []
+        for r in range(12):
+            k = (i + r) % len(images)
+            out.append((k, shared.velocity(images[k]), shared.mutual_information(images[k])))
+        return out
+
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        results = [x for chunk in pool.map(work, range(4)) for x in chunk]
+    for k, v, mi in results:
+        np.testing.assert_array_equal(v, expected[k][0])
+        assert mi == expected[k][1]
