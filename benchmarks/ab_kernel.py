@@ -11,7 +11,11 @@ prints each version's min and median and the median of the per-round ratios
 new / (mean of the two olds), which the load of the moment cancels out of.
 
 --old: a git revision (default HEAD); --new: a revision, or the working tree
-(default). Needs g++ and the Eigen headers (the system's, or the cmeel-eigen
+(default). --keep DIR: build in DIR and keep it; the script then prints the program's
+command line, to profile it with timer sampling (hardware counters are not available on
+this virtual machine): `perf record -e cpu-clock <command>`, then
+`perf report --sort symbol` (the old version's symbols are in mivs_a, the new one's in mivs_b).
+ Needs g++ and the Eigen headers (the system's, or the cmeel-eigen
 wheel that the build uses); the images come from the installed mivs (the same
 320x240 scene as bench_kernel.py).
 """
@@ -137,6 +141,7 @@ def main(argv=None):
     ap.add_argument("--old", default="HEAD", help="git revision (default HEAD)")
     ap.add_argument("--new", default=None, help="git revision (default: the working tree)")
     ap.add_argument("--rounds", type=int, default=1500)
+    ap.add_argument("--keep", type=Path, default=None, help="build in this (new or empty) folder and keep it")
     args = ap.parse_args(argv)
     if args.rounds < 10:
         ap.error("--rounds: at least 10")
@@ -146,8 +151,11 @@ def main(argv=None):
     w_T_cd = fronto_parallel_pose(1.0)
     ref = mivs.prefilter(scene.render(w_T_cd))
     img = mivs.prefilter(scene.render(mivs.pose_from_offset(w_T_cd, [0.03, -0.02, 0.02, 2.0, -1.0, 3.0])))
+    if args.keep is not None and args.keep.exists() and any(args.keep.iterdir()):
+        ap.error(f"--keep: {args.keep} is not empty")
     with tempfile.TemporaryDirectory() as tmp:
-        work = Path(tmp)
+        work = Path(tmp) if args.keep is None else args.keep
+        work.mkdir(parents=True, exist_ok=True)
         for flag, rev, dest in (("--old", args.old, "old"), ("--new", args.new, "new")):
             try:
                 export_cpp(rev, work / dest)
@@ -160,8 +168,11 @@ def main(argv=None):
         print("| work | old min ms | old median | new min | new median | new/old q25 | new/old median | new - old |")
         print("|---|---|---|---|---|---|---|---|")
         sys.stdout.flush()
-        subprocess.run([str(exe), "240", "320", str(work / "ref.bin"), str(work / "img.bin"), str(args.rounds),
-                        str(camera.px)], check=True)
+        command = [str(exe), "240", "320", str(work / "ref.bin"), str(work / "img.bin"), str(args.rounds),
+                   repr(camera.px)]
+        subprocess.run(command, check=True)
+        if args.keep is not None:
+            print("kept; the program: " + " ".join(command))
 
 
 if __name__ == "__main__":
