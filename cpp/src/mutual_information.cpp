@@ -157,7 +157,8 @@ class HistogramPass {
     const __m512d sc = _mm512_set1_pd(scale_), top = _mm512_set1_pd(nb), one = _mm512_set1_pd(1.0);
     const __m512d zero = _mm512_setzero_pd();
     const __m256i last = _mm256_set1_epi32(nb - 1), nbv = _mm256_set1_epi32(nb);
-    const __m256i copy = _mm256_mullo_epi32(_mm256_setr_epi32(0, 1, 2, 3, 0, 1, 2, 3), _mm256_set1_epi32(copy_stride));
+    const __m256i copy =  // (c mod kCopies) copy_stride for the 8 pixels of a vector
+        _mm256_mullo_epi32(_mm256_setr_epi32(0, 1, 2, 3, 0, 1, 2, 3), _mm256_set1_epi32(copy_stride));
     static_assert(kCopies == 4 && kChunk % 8 == 0, "the copy pattern repeats every 8 pixels");
     // out_of_range: as unsigned integers, the values above 255 and below -0.0 (NaN, inf included)
     const __m512i top_bits = _mm512_castpd_si512(_mm512_set1_pd(kMaxIntensity));
@@ -181,7 +182,8 @@ class HistogramPass {
         _mm512_i32scatter_pd(grouped, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(place + c)), v, 8);
       }
       const __m256i f = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(fb + c));
-      const __m256i pair = _mm256_add_epi32(_mm256_slli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(fa, nbv), f), 4), copy);
+      const __m256i fafb = _mm256_add_epi32(_mm256_mullo_epi32(fa, nbv), f);  // fa nb + fb
+      const __m256i pair = _mm256_add_epi32(_mm256_slli_epi32(fafb, 4), copy);
       _mm256_store_si256(reinterpret_cast<__m256i*>(pair_ + c), pair);
     }
     out_of_range_ |= bad;
