@@ -11,13 +11,14 @@ prints each version's min and median and the median of the per-round ratios
 new / (mean of the two olds), which the load of the moment cancels out of.
 
 --old: a git revision (default HEAD); --new: a revision, or the working tree
-(default). --keep DIR: build in DIR and keep it; the script then prints the program's
-command line, to profile it with timer sampling (hardware counters are not available on
-this virtual machine): `perf record -e cpu-clock <command>`, then
-`perf report --sort symbol` (the old version's symbols are in mivs_a, the new one's in mivs_b).
- Needs g++ and the Eigen headers (the system's, or the cmeel-eigen
+(default). Needs g++ and the Eigen headers (the system's, or the cmeel-eigen
 wheel that the build uses); the images come from the installed mivs (the same
 320x240 scene as bench_kernel.py).
+
+--keep DIR: build in DIR and keep it; the script then prints the program's command
+line, to profile it with timer sampling (hardware counters are not available on this
+virtual machine): `perf record -e cpu-clock <command>`, then `perf report --sort symbol`
+(the old version's symbols are in mivs_a, the new one's in mivs_b).
 """
 
 from __future__ import annotations

@@ -156,10 +156,10 @@ def main(argv=None):
     for name, ms in rows:
         print(f"| {name} | {ms:.3f} |")
     grad = rows[1][1]
-    paired = paired_ratio(lambda: numpy_grad(pimg), lambda: kernel.derivatives(pimg, kind="none"),
-                          max(n // 10, 5))
+    rounds = max(n // 10, 5)
+    paired = paired_ratio(lambda: numpy_grad(pimg), lambda: kernel.derivatives(pimg, kind="none"), rounds)
     print(f"\nratio NumPy (bincount) / kernel, MI + gradient: {numpy_ms / grad:.0f}x "
-          f"(of the medians above); {paired:.0f}x (median of {max(n // 10, 5)} paired rounds)")
+          f"(of the medians above); {paired:.0f}x (median of {rounds} paired rounds)")
     print(f"ratio NumPy test oracle / kernel, MI + gradient: {oracle / grad:.0f}x")
     print(f"ratio full Hessian / gradient: {rows[2][1] / grad:.1f}x")
 

@@ -306,8 +306,9 @@ class MIServo:
 
     # -- helpers --------------------------------------------------------------------
 
-    def _filter(self, image: np.ndarray) -> np.ndarray:
-        return _prefilter(image, self.prefilter_sigma) if self.prefilter else image
+    def _filter(self, image: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """The prefiltered image (into `out` where it fits), or the image itself without prefilter."""
+        return _prefilter_into(image, self.prefilter_sigma, out) if self.prefilter else image
 
     def _prepare(self, image, reuse: bool = True) -> np.ndarray:
         """The checked, prefiltered image (the caller holds self._lock). A servo loop
@@ -325,10 +326,7 @@ class MIServo:
         same_shape(img, self.reference)
         self._cached = False  # until both buffers hold this image
         self._value = None
-        if self.prefilter:
-            self._prepared = _prefilter_into(img, self.prefilter_sigma, self._prepared)
-        else:
-            self._prepared = img
+        self._prepared = self._filter(img, self._prepared if self.prefilter else None)
         if raw is None or raw.shape != arr.shape or raw.dtype != arr.dtype:
             raw = self._raw = np.empty_like(arr, order="C")
         np.copyto(raw, arr)
