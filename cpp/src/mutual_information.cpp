@@ -88,6 +88,11 @@ inline void bernstein3_interleaved(const Scalar* t, int m, Scalar* out) {
 /// sum c mod kCopies, which breaks the dependency between neighbouring pixels;
 /// the partial sums are added in a fixed order, so the result depends on the
 /// input only.
+///
+/// Those read-modify-writes of two cache lines per pixel bound the pass. AVX-512
+/// builds with up to kMaxGroupBins bins can take the pixels in the reference's
+/// grouped order instead (scatter(), then add_group() per group), where most of
+/// them are summed in registers.
 class HistogramPass {
  public:
   static constexpr int kCopies = 4;
@@ -124,8 +129,8 @@ class HistogramPass {
       // bin positions and bernstein3 of a chunk of current pixels, SIMD across pixels
       int c = 0;
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
-      c = prologue_avx512(values + c0, m, &bins.first[k0 + c0], nb, copy_stride,
-                          grouped, grouped != nullptr ? &bins.rank[k0 + c0] : nullptr);
+      c = prologue_avx512(values + c0, m, &bins.first[k0 + c0], grouped,
+                          grouped != nullptr ? &bins.rank[k0 + c0] : nullptr);
 #endif
       out_of_range_ |= mivs::out_of_range(values + c0 + c, m - c);  // the pixels it left
       const int c_left = c;
@@ -149,46 +154,78 @@ class HistogramPass {
   }
 
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
-  /// The loop of add() for the chunk's whole vectors of 8 pixels, with the check of
-  /// out_of_range (validate.hpp) on the same loads; returns the first pixel left.
-  /// The compiler's own vectorisation of that loop took ~5 % more time for the MI.
-  int prologue_avx512(const Scalar* values, int m, const int* fb, int nb, int copy_stride, Scalar* grouped,
-                      const int* place) {
-    const __m512d sc = _mm512_set1_pd(scale_), top = _mm512_set1_pd(nb), one = _mm512_set1_pd(1.0);
-    const __m512d zero = _mm512_setzero_pd();
-    const __m256i last = _mm256_set1_epi32(nb - 1), nbv = _mm256_set1_epi32(nb);
-    const __m256i copy =  // (c mod kCopies) copy_stride for the 8 pixels of a vector
-        _mm256_mullo_epi32(_mm256_setr_epi32(0, 1, 2, 3, 0, 1, 2, 3), _mm256_set1_epi32(copy_stride));
-    static_assert(kCopies == 4 && kChunk % 8 == 0, "the copy pattern repeats every 8 pixels");
-    // out_of_range: as unsigned integers, the values above 255 and below -0.0 (NaN, inf included)
-    const __m512i top_bits = _mm512_castpd_si512(_mm512_set1_pd(kMaxIntensity));
-    const __m512i minus_zero = _mm512_castpd_si512(_mm512_set1_pd(-0.0));
+  /// The pixels in the grouped order, for up to kMaxGroupBins bins: grouped[place[c]] =
+  /// the clamped Ibar (bin_position) of values[c], c < count, with the checks of add().
+  void scatter(const Scalar* values, int count, const int* place, Scalar* grouped) {
+    const ScaledLoad load(scale_, hist_.n_bins);
     __mmask8 bad = 0;
     int c = 0;
-    for (; c + 8 <= m; c += 8) {
-      const __m512d raw = _mm512_loadu_pd(values + c);
-      const __m512i bits = _mm512_castpd_si512(raw);
-      bad |= _mm512_mask_cmpneq_epu64_mask(_mm512_cmpgt_epu64_mask(bits, top_bits), bits, minus_zero);
-      // max(v, 0) is 0 for a NaN, as in bin_position
-      const __m512d v = _mm512_min_pd(_mm512_max_pd(_mm512_mul_pd(raw, sc), zero), top);
-      const __m256i fa = _mm256_min_epi32(_mm512_cvttpd_epi32(v), last);
-      const __m512d t = _mm512_sub_pd(v, _mm512_cvtepi32_pd(fa)), s = _mm512_sub_pd(one, t);
-      const __m512d ss = _mm512_mul_pd(s, s);
-      _mm512_store_pd(u0_ + c, _mm512_mul_pd(ss, s));
-      _mm512_store_pd(u1_ + c, _mm512_mul_pd(ss, t));
-      _mm512_store_pd(u2_ + c, _mm512_mul_pd(_mm512_mul_pd(s, t), t));
-      _mm512_store_pd(u3_ + c, _mm512_mul_pd(_mm512_mul_pd(t, t), t));
-      if (grouped != nullptr) {  // v = fa + t exactly
-        _mm512_i32scatter_pd(grouped, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(place + c)), v, 8);
-      }
-      const __m256i f = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(fb + c));
-      const __m256i fafb = _mm256_add_epi32(_mm256_mullo_epi32(fa, nbv), f);  // fa nb + fb
-      const __m256i pair = _mm256_add_epi32(_mm256_slli_epi32(fafb, 4), copy);
-      _mm256_store_si256(reinterpret_cast<__m256i*>(pair_ + c), pair);
+    for (; c + 8 <= count; c += 8) {
+      _mm512_i32scatter_pd(grouped, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(place + c)),
+                           load(values + c, bad), 8);
     }
-    out_of_range_ |= bad;
-    return c;
+    out_of_range_ |= bad | mivs::out_of_range(values + c, count - c);
+    for (; c < count; ++c) {
+      const BinPosition a = bin_position(values[c] * scale_, hist_.n_bins);
+      grouped[place[c]] = a.first + a.t;
+    }
   }
+
+  /// Bins of add_group: a lane counts bin a in its byte a.
+  static constexpr int kMaxGroupBins = 8;
+  /// Places per chunk of add_group (a lane counts at most kGroupChunk / 8 per byte).
+  static constexpr int kGroupChunk = 512;
+
+  /// The group of reference bin fb: `count` places of the grouped order, from their Ibar
+  /// (x, as scatter() left it) and t* (ts).
+  ///
+  /// In a group only fa varies, and mostly little (here 57 % of the pixels are in the bin
+  /// that was the most frequent of the previous chunk, 81 % in it or in the most frequent
+  /// of the others). Chunk by chunk, the pixels of the previous chunk's most frequent bin
+  /// have their moments summed in registers, 8 pixels per vector with no memory
+  /// traffic, and the others are compressed into a queue; the queue's most frequent bin
+  /// is summed the same way, and only the pixels left go to add_moments. The register
+  /// sums are power moments, sum t^i t*^j (fewer products than the Bernstein ones: 9
+  /// multiply-adds and 6 masked adds per vector against 16 and 8 more products), formed
+  /// into Bernstein moments per group. That conversion has signed terms
+  /// (bernstein3_from_power), so a bin is known to rounding relative to the mass of the
+  /// pixels near it rather than to its own: the all-positive sums of add() keep the
+  /// relative precision of bins far smaller than their neighbours (mi_chain, Hessians).
+  void add_group(const Scalar* x, const Scalar* ts, int count, int fb) {
+    const int nb = hist_.n_bins;
+    touched_ = 0;
+    int dom = fb;  // at first the reference's own bin
+    for (int b0 = 0; b0 < count; b0 += kGroupChunk) {
+      const int m = std::min(kGroupChunk, count - b0);
+      std::uint64_t counts = 0;
+      const int queued = add_dominant<true>(x + b0, ts + b0, m, dom, queue_x_, queue_t_, counts);
+      const int hits = m - queued;
+      int best = dom, most = hits;  // the next chunk's bin: the first of the most frequent
+      for (int a = 0; a < nb; ++a) {
+        const int n = static_cast<int>(counts >> (8 * a) & 0xff);
+        if (n > most) best = a, most = n;
+      }
+      if (queued > 0) {
+        int second = 0;  // the queue's most frequent bin
+        for (int a = 1; a < nb; ++a) {
+          if ((counts >> (8 * a) & 0xff) > (counts >> (8 * second) & 0xff)) second = a;
+        }
+        const int left = add_dominant<false>(queue_x_, queue_t_, queued, second, left_x_, left_t_, counts);
+        for (int c0 = 0; c0 < left; c0 += kChunk) add_queue(left_x_ + c0, left_t_ + c0, std::min(kChunk, left - c0), fb);
+      }
+      dom = best;
+    }
+    const Eigen::Matrix<Scalar, 4, 4>& p3 = bernstein3_from_power();
+    for (int a = 0; a < nb; ++a) {  // the register sums into the pairs' Bernstein moments
+      if ((touched_ >> a & 1u) == 0) continue;
+      const Scalar* cell = cells_ + a * 16 * kLanes;
+      Eigen::Matrix<Scalar, 4, 4, Eigen::RowMajor> power;  // sum t^i t*^j
+      for (int j = 0; j < 16; ++j) power(j / 4, j % 4) = j == 0 ? hits_[a] : sum_lanes(cell + j * kLanes);
+      Eigen::Map<Eigen::Matrix<Scalar, 4, 4, Eigen::RowMajor>>(partial_ + 16 * (a * nb + fb)) +=
+          p3 * power * p3.transpose();
+    }
+  }
+
 #endif
 
   /// Whether a value added was not in [0, 255] (NaN and inf included); the
@@ -217,6 +254,130 @@ class HistogramPass {
   }
 
  private:
+#if defined(__AVX512F__) && defined(__AVX512DQ__)
+  /// The loop of add() for the chunk's whole vectors of 8 pixels, with the check of
+  /// out_of_range (validate.hpp) on the same loads; returns the first pixel left.
+  /// The compiler's own vectorisation of that loop took ~5 % more time for the MI.
+  int prologue_avx512(const Scalar* values, int m, const int* fb, Scalar* grouped, const int* place) {
+    const ScaledLoad load(scale_, hist_.n_bins);
+    __mmask8 bad = 0;
+    int c = 0;
+    for (; c + 8 <= m; c += 8) {
+      const __m512d v = load(values + c, bad);
+      if (grouped != nullptr) {  // v = fa + t exactly
+        _mm512_i32scatter_pd(grouped, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(place + c)), v, 8);
+      }
+      store_weights(c, v, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(fb + c)));
+    }
+    out_of_range_ |= bad;
+    return c;
+  }
+
+  /// Loads 8 intensities as Ibar, clamped to [0, nb] as bin_position clamps them (max(v, 0)
+  /// is 0 for a NaN), and marks in `bad` the lanes out of [0, 255] (out_of_range,
+  /// validate.hpp, on the same load: as unsigned integers, the values above 255 and below
+  /// -0.0, NaN and inf included).
+  struct ScaledLoad {
+    ScaledLoad(Scalar scale, int nb)
+        : sc(_mm512_set1_pd(scale)),
+          top(_mm512_set1_pd(nb)),
+          top_bits(_mm512_castpd_si512(_mm512_set1_pd(kMaxIntensity))),
+          minus_zero(_mm512_castpd_si512(_mm512_set1_pd(-0.0))) {}
+    MIVS_ALWAYS_INLINE __m512d operator()(const Scalar* p, __mmask8& bad) const {
+      const __m512d raw = _mm512_loadu_pd(p);
+      const __m512i bits = _mm512_castpd_si512(raw);
+      bad |= _mm512_mask_cmpneq_epu64_mask(_mm512_cmpgt_epu64_mask(bits, top_bits), bits, minus_zero);
+      return _mm512_min_pd(_mm512_max_pd(_mm512_mul_pd(raw, sc), _mm512_setzero_pd()), top);
+    }
+    __m512d sc, top;
+    __m512i top_bits, minus_zero;
+  };
+
+  /// u0_ ... u3_[c .. c + 8) = bernstein3(t) and pair_[c .. c + 8) = the moments' offsets of
+  /// (fa, fb), pixel c + l in copy l mod kCopies, for 8 clamped Ibar v and their fb.
+  MIVS_ALWAYS_INLINE void store_weights(int c, __m512d v, __m256i fb) {
+    static_assert(kCopies == 4 && kChunk % 8 == 0, "the copy pattern repeats every 8 pixels");
+    const int nb = hist_.n_bins;
+    const __m256i fa = _mm256_min_epi32(_mm512_cvttpd_epi32(v), _mm256_set1_epi32(nb - 1));
+    const __m512d t = _mm512_sub_pd(v, _mm512_cvtepi32_pd(fa)), s = _mm512_sub_pd(_mm512_set1_pd(1.0), t);
+    const __m512d ss = _mm512_mul_pd(s, s);
+    _mm512_store_pd(u0_ + c, _mm512_mul_pd(ss, s));
+    _mm512_store_pd(u1_ + c, _mm512_mul_pd(ss, t));
+    _mm512_store_pd(u2_ + c, _mm512_mul_pd(_mm512_mul_pd(s, t), t));
+    _mm512_store_pd(u3_ + c, _mm512_mul_pd(_mm512_mul_pd(t, t), t));
+    const __m256i copy = _mm256_mullo_epi32(_mm256_setr_epi32(0, 1, 2, 3, 0, 1, 2, 3),
+                                            _mm256_set1_epi32(static_cast<int>(copy_stride_)));
+    const __m256i fafb = _mm256_add_epi32(_mm256_mullo_epi32(fa, _mm256_set1_epi32(nb)), fb);  // fa nb + fb
+    _mm256_store_si256(reinterpret_cast<__m256i*>(pair_ + c), _mm256_add_epi32(_mm256_slli_epi32(fafb, 4), copy));
+  }
+
+
+  /// Adds the moments of the pixels [0, m) of bin dom (x, ts as for add_group) to the
+  /// lanes of cells_[dom]; compresses the others' x and t* into qx, qt (whole vectors:
+  /// they hold m + 8 values) and returns their number, with in `counts` (byte a) how
+  /// many of them are in bin a.
+  template <bool kCount>
+  int add_dominant(const Scalar* x, const Scalar* ts, int m, int dom, Scalar* qx, Scalar* qt,
+                   std::uint64_t& counts) {
+    const __m512i last = _mm512_set1_epi64(hist_.n_bins - 1), dv = _mm512_set1_epi64(dom);
+    const __m512i one64 = _mm512_set1_epi64(1);
+    const __m512d one = _mm512_set1_pd(1.0);
+    __m512d acc[16];
+    for (__m512d& a : acc) a = _mm512_setzero_pd();
+    __m512i bytes = _mm512_setzero_si512();  // byte a of a lane: its queued pixels in bin a
+    int queued = 0, hits = 0;
+    auto add = [&](const __m512d v, const __m512d r, const __mmask8 valid) MIVS_ALWAYS_INLINE {
+      const __m512i fa = _mm512_min_epi64(_mm512_cvttpd_epi64(v), last);
+      const __mmask8 hit = _mm512_mask_cmpeq_epi64_mask(valid, fa, dv);
+      const __mmask8 miss = valid & static_cast<__mmask8>(~hit);
+      _mm512_storeu_pd(qx + queued, _mm512_maskz_compress_pd(miss, v));
+      _mm512_storeu_pd(qt + queued, _mm512_maskz_compress_pd(miss, r));
+      queued += _mm_popcnt_u32(miss);
+      if (kCount) bytes = _mm512_mask_add_epi64(bytes, miss, bytes, _mm512_sllv_epi64(one64, _mm512_slli_epi64(fa, 3)));
+      hits += _mm_popcnt_u32(hit);
+      const __m512d t = _mm512_sub_pd(v, _mm512_cvtepi64_pd(fa));
+      const __m512d tp[4] = {one, t, _mm512_mul_pd(t, t), _mm512_mul_pd(_mm512_mul_pd(t, t), t)};
+      const __m512d rp[4] = {one, r, _mm512_mul_pd(r, r), _mm512_mul_pd(_mm512_mul_pd(r, r), r)};
+      for (int j = 1; j < 4; ++j) acc[j] = _mm512_mask_add_pd(acc[j], hit, acc[j], rp[j]);
+      for (int i = 1; i < 4; ++i) {
+        acc[4 * i] = _mm512_mask_add_pd(acc[4 * i], hit, acc[4 * i], tp[i]);
+        for (int j = 1; j < 4; ++j) acc[4 * i + j] = _mm512_mask3_fmadd_pd(tp[i], rp[j], acc[4 * i + j], hit);
+      }
+    };
+    int q = 0;
+    for (; q + 8 <= m; q += 8) add(_mm512_loadu_pd(x + q), _mm512_loadu_pd(ts + q), 0xff);
+    if (q < m) {
+      const auto valid = static_cast<__mmask8>((1u << (m - q)) - 1);
+      add(_mm512_maskz_loadu_pd(valid, x + q), _mm512_maskz_loadu_pd(valid, ts + q), valid);
+    }
+    Scalar* cell = cells_ + dom * 16 * kLanes;
+    if ((touched_ >> dom & 1u) == 0) {
+      for (int j = 1; j < 16; ++j) _mm512_store_pd(cell + j * kLanes, acc[j]);
+      hits_[dom] = hits;
+      touched_ |= 1u << dom;
+    } else {
+      for (int j = 1; j < 16; ++j) {
+        _mm512_store_pd(cell + j * kLanes, _mm512_add_pd(acc[j], _mm512_load_pd(cell + j * kLanes)));
+      }
+      hits_[dom] += hits;
+    }
+    if (kCount) counts = static_cast<std::uint64_t>(_mm512_reduce_add_epi64(bytes));  // no byte above m / 8
+    return queued;
+  }
+
+  /// add_moments for `count` (at most kChunk) pixels of the group fb from their x and t*
+  /// (qx, qt, whole vectors).
+  void add_queue(const Scalar* qx, const Scalar* qt, int count, int fb) {
+    const __m256i f = _mm256_set1_epi32(fb);
+    for (int c = 0; c < count; c += 8) {  // the last vector's lanes past count: zeros, never summed
+      const auto valid = static_cast<__mmask8>(count - c >= 8 ? 0xff : (1u << (count - c)) - 1);
+      store_weights(c, _mm512_maskz_loadu_pd(valid, qx + c), f);
+    }
+    add_moments(count, qt);
+  }
+
+#endif
+
   /// sums[pair_[c] ...] += bernstein3(current) bernstein3(reference)^T (16 values, row-major) for
   /// the chunk's m pixels; tb: the reference pixels' offsets t*.
   void add_moments(int m, const Scalar* tb) {
@@ -275,6 +436,14 @@ class HistogramPass {
   std::uint64_t out_of_range_ = 0;
   alignas(64) int pair_[kChunk];
   alignas(64) Scalar u0_[kChunk], u1_[kChunk], u2_[kChunk], u3_[kChunk], w_[4 * kChunk], ibar_[kChunk];
+#if defined(__AVX512F__) && defined(__AVX512DQ__)
+  alignas(64) Scalar cells_[kMaxGroupBins * 16 * kLanes];  ///< add_group's register sums, lane by lane
+  /// add_group's queues: the pixels not in the chunk's first bin, then not in the queue's
+  alignas(64) Scalar queue_x_[kGroupChunk + 8], queue_t_[kGroupChunk + 8], left_x_[kGroupChunk + 8],
+      left_t_[kGroupChunk + 8];
+  unsigned touched_ = 0;  ///< the bins of the group with sums in cells_
+  int hits_[kMaxGroupBins] = {};  ///< their pixel counts, the moments t^0 t*^0
+#endif
 };
 
 /// The joint histogram of a source's pixels against the reference's bins; with
@@ -285,6 +454,21 @@ template <class Source>
 JointHistogram joint_histogram(const Source& src, const ReferenceBins& bins, int n_bins,
                                Scalar* grouped = nullptr) {
   HistogramPass pass(n_bins);
+#if defined(__AVX512F__) && defined(__AVX512DQ__)
+  if (grouped != nullptr && n_bins <= HistogramPass::kMaxGroupBins) {
+    Eigen::Index k0 = 0;
+    for (const PixelRun& run : src.runs()) {
+      pass.scatter(src.values(run), run.count, &bins.rank[k0], grouped);
+      k0 += run.count;
+    }
+    if (pass.out_of_range()) src.reject_values();
+    for (int fb = 0; fb < n_bins; ++fb) {
+      const int p = bins.group[fb];
+      pass.add_group(grouped + p, &bins.t_sorted[p], bins.group[fb + 1] - p, fb);
+    }
+    return pass.finish(src.size());
+  }
+#endif
   Eigen::Index k0 = 0;
   for (const PixelRun& run : src.runs()) {
     pass.add(src.values(run), run.count, bins, k0, grouped);
@@ -325,10 +509,8 @@ class GroupedScores {
     const Eigen::Matrix<Scalar, 4, 3>& d = parzen_d1_from_bernstein2();
     // bernstein2(t) = P2 (1, t, t^2), bernstein3(t) = P3 (1, t, t^2, t^3)
     const Eigen::Matrix<Scalar, 3, 3> p2 = (Eigen::Matrix<Scalar, 3, 3>() << 1, -2, 1, 0, 1, -1, 0, 0, 1).finished();
-    const Eigen::Matrix<Scalar, 4, 4> p3 =
-        (Eigen::Matrix<Scalar, 4, 4>() << 1, -3, 3, -1, 0, 1, -2, 1, 0, 0, 1, -1, 0, 0, 0, 1).finished();
     const Eigen::Matrix<Scalar, 3, 4> left = p2.transpose() * d.transpose();
-    const Eigen::Matrix<Scalar, 4, 4> right = a * p3;
+    const Eigen::Matrix<Scalar, 4, 4> right = a * bernstein3_from_power();
     table_ = align64(c_.data());
     for (int fb = 0; fb < nb_; ++fb) {
       for (int fa = 0; fa < nb_; ++fa) {
@@ -678,6 +860,16 @@ class CameraRowHessian {
   alignas(64) Scalar ub_[4 * kChunk], t1_[4 * kChunk], t2_[4 * kChunk];
 };
 
+/// Whether joint_histogram takes the pixels in the grouped order (given a buffer for it).
+bool histogram_by_groups(const ReferenceBins& bins, int n_bins) {
+#if defined(__AVX512F__) && defined(__AVX512DQ__)
+  return n_bins <= HistogramPass::kMaxGroupBins && !bins.sorted.empty();
+#else
+  (void)bins, (void)n_bins;
+  return false;
+#endif
+}
+
 /// At least n values of this thread's scratch space, kept from call to call: fresh
 /// buffers of the gradient pass's size (a few hundred KB) would take a page fault
 /// per 4 KiB on every call. Each thread has its own, so the kernels stay thread-safe.
@@ -708,7 +900,13 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   // scores from it, and row_gradient sums them row by row.
   const bool grouped = Source::kRowGradient && with_gradient && !with_hessian && n_bins <= kMaxPairBins &&
                        !bins.sorted.empty();
-  Scalar* ibar = grouped ? scratch(2 * static_cast<std::size_t>(n)) : nullptr;  // then the scores
+  // The Hessians keep the all-positive sums of the pixel-order pass: their first-order terms
+  // divide by p_ij, which the grouped pass's power moments know only to ~1e-18 absolute (for
+  // intensities within 1e-7 to 1e-3 of the bin edges, 1.6e-10 relative error in the full
+  // Hessian against 3e-15; the value stayed within 3e-16 there and the gradient within 4e-14,
+  // tests/cpp: CameraKernelMatchesTheGenericChainRuleNearBinEdges).
+  const bool by_groups = !with_hessian && histogram_by_groups(bins, n_bins);
+  Scalar* ibar = grouped || by_groups ? scratch(2 * static_cast<std::size_t>(n)) : nullptr;  // then the scores
   const JointHistogram h = joint_histogram(src, bins, n_bins, ibar);
   out.value = mutual_information(h);
   if (!with_gradient) return out;
@@ -1020,7 +1218,8 @@ MIDerivatives MIKernel::derivatives(const ImageRef& image, HessianKind kind) con
 JointHistogram MIKernel::histogram(const ImageRef& image) const {
   check_image(image);
   const CameraSource src(image, pixels_, camera_, 1.0 / depth_, inv_depth_, n_bins_);
-  return joint_histogram(src, bins_, n_bins_);
+  const bool by_groups = histogram_by_groups(bins_, n_bins_);  // the pass of value() and derivatives()
+  return joint_histogram(src, bins_, n_bins_, by_groups ? scratch(static_cast<std::size_t>(src.size())) : nullptr);
 }
 
 Scalar mutual_information_256(const ImageRef& image, const ImageRef& reference) {

@@ -2,8 +2,11 @@
 // the rendered-image tests; these also run under the sanitizers).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <optional>
 #include <random>
+#include <utility>
 #include <stdexcept>
 
 #include <Eigen/Eigenvalues>
@@ -62,6 +65,65 @@ TEST(Histogram, SumsToOneWithMatchingMarginals) {
     double row = 0.0;
     for (int j = 0; j < h.stride; ++j) row += h.joint[h.bin_index(i, j)];
     EXPECT_NEAR(row, h.current[i], 1e-15);
+  }
+}
+
+// eq. (13) pixel by pixel, for the pixels of a kernel with this border and mask.
+mivs::JointHistogram histogram_by_definition(const RowMatrixXd& img, const RowMatrixXd& ref, int bins, int border,
+                                             const mivs::RowMatrixXu8* mask) {
+  mivs::JointHistogram h(bins);
+  const double scale = bins / 255.0;
+  int count = 0;
+  for (int r = border; r < img.rows() - border; ++r) {
+    for (int c = border; c < img.cols() - border; ++c) {
+      if (mask != nullptr && (*mask)(r, c) == 0) continue;
+      const mivs::BinPosition a = mivs::bin_position(img(r, c) * scale, bins);
+      const mivs::BinPosition b = mivs::bin_position(ref(r, c) * scale, bins);
+      h.accumulate(a.first, mivs::parzen_weights(a.t), b.first, mivs::parzen_weights(b.t));
+      ++count;
+    }
+  }
+  h.normalise(count);
+  return h;
+}
+
+// Up to 8 bins, AVX-512 builds take the pixels in the reference's grouped order and sum
+// the most frequent bins of each chunk in registers, the others pixel by pixel: the same
+// histogram, for groups of many chunks, for an image whose pixels spread over all bins
+// (most of them left to the per-pixel sums), for intensities on the bin edges (0, 255,
+// multiples of 255 / Nc), with a mask, and on both sides of 8 bins.
+TEST(Histogram, KernelPassesMatchTheDefinition) {
+  const int rows = 150, cols = 200;
+  const RowMatrixXd ref = textured(rows, cols, 0.2);
+  std::mt19937_64 gen(7);
+  std::uniform_real_distribution<double> any(0.0, 255.0);
+  std::uniform_int_distribution<int> level(0, 8);
+  RowMatrixXd noisy(rows, cols), edges(rows, cols);
+  mivs::RowMatrixXu8 mask(rows, cols);
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < cols; ++c) {
+      noisy(r, c) = any(gen);
+      edges(r, c) = level(gen) * 255.0 / 8.0;
+      mask(r, c) = (r / 7 + c / 5) % 3 != 0;
+    }
+  }
+  const RowMatrixXd smooth = textured(rows, cols, 0.5);
+  const mivs::Intrinsics cam{150.0, 150.0, 99.5, 74.5};
+  for (const int bins : {4, 5, 8, 9}) {
+    const std::pair<const char*, const RowMatrixXd*> images[] = {{"smooth", &smooth}, {"noisy", &noisy}, {"edges", &edges}};
+    for (const auto& [name, img] : images) {
+      for (const bool masked : {false, true}) {
+        const mivs::MIKernel k(ref, masked ? std::optional<mivs::RowMatrixXu8>(mask) : std::nullopt, cam, 1.0, bins, 2);
+        const mivs::JointHistogram h = k.histogram(*img);
+        const mivs::JointHistogram e = histogram_by_definition(*img, ref, bins, 2, masked ? &mask : nullptr);
+        // the histogram sums to 1; 1.8e-15 seen (the register sums' power moments give up
+        // the per-bin relative accuracy of all-positive sums, not the absolute one)
+        double worst = 0.0;
+        for (std::size_t b = 0; b < h.joint.size(); ++b) worst = std::max(worst, std::abs(h.joint[b] - e.joint[b]));
+        EXPECT_LT(worst, 1e-14) << bins << " bins, " << name << " image, masked " << masked;
+        EXPECT_NEAR(k.value(*img), mivs::mutual_information(e), 1e-13);
+      }
+    }
   }
 }
 
@@ -164,6 +226,37 @@ TEST(MutualInformation, CameraKernelMatchesTheGenericChainRule) {
       EXPECT_NEAR(d.value, e.value, 1e-12 * e.value);
       EXPECT_LT((d.gradient - e.gradient).norm(), 1e-11 * e.gradient.norm());
       if (kind != mivs::HessianKind::kNone) {
+        EXPECT_LT((d.hessian - e.hessian).norm(), 1e-11 * e.hessian.norm());
+      }
+    }
+  }
+}
+
+// Intensities within 1e-7 to 1e-3 (in Ibar) of the bin edges, where the histogram pass's
+// power moments (HistogramPass::add_group) cancel most when formed into the Parzen
+// weights: MI and its derivatives still match the generic chain rule's all-positive sums.
+TEST(MutualInformation, CameraKernelMatchesTheGenericChainRuleNearBinEdges) {
+  const RowMatrixXd ref = textured(60, 80, 0.2), smooth = textured(60, 80, 0.35);
+  std::mt19937_64 gen(11);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const mivs::Intrinsics cam{70.0, 72.0, 39.3, 29.6};
+  for (const int bins : {5, 8}) {
+    RowMatrixXd img(smooth.rows(), smooth.cols());
+    for (int r = 0; r < img.rows(); ++r) {
+      for (int c = 0; c < img.cols(); ++c) {
+        const double edge = std::round(smooth(r, c) * bins / 255.0);
+        const double eps = std::pow(10.0, -3.0 - 4.0 * u(gen)) * (u(gen) < 0.5 ? -1.0 : 1.0);
+        img(r, c) = std::clamp((edge + eps) * 255.0 / bins, 0.0, 255.0);
+      }
+    }
+    const PixelModel m = pixel_model(img, ref, cam, 1.1, 3);
+    const mivs::MIKernel k(ref, std::nullopt, cam, 1.1, bins, 3);
+    for (const auto kind : {mivs::HessianKind::kNone, mivs::HessianKind::kFull}) {
+      const mivs::MIDerivatives d = k.derivatives(img, kind);
+      const mivs::MIDerivatives e = mivs::mi_derivatives(m.a, m.b, m.J, &m.K, bins, kind);
+      EXPECT_NEAR(d.value, e.value, 1e-12 * e.value);
+      EXPECT_LT((d.gradient - e.gradient).norm(), 1e-11 * e.gradient.norm());
+      if (kind == mivs::HessianKind::kFull) {
         EXPECT_LT((d.hessian - e.hessian).norm(), 1e-11 * e.hessian.norm());
       }
     }

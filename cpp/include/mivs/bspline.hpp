@@ -97,6 +97,17 @@ inline const Eigen::Matrix<Scalar, 4, 4>& parzen_from_bernstein3() {
   return a;
 }
 
+/// bernstein3(t) = bernstein3_from_power() * (1, t, t^2, t^3): signed entries, so sums
+/// formed in the power basis cancel where a Bernstein term is much smaller than its terms.
+inline const Eigen::Matrix<Scalar, 4, 4>& bernstein3_from_power() {
+  static const Eigen::Matrix<Scalar, 4, 4> p = (Eigen::Matrix<Scalar, 4, 4>() <<
+      1.0, -3.0, 3.0, -1.0,
+      0.0, 1.0, -2.0, 1.0,
+      0.0, 0.0, 1.0, -1.0,
+      0.0, 0.0, 0.0, 1.0).finished();
+  return p;
+}
+
 /// (s^2, s t, t^2): parzen_weights_d1(t) = parzen_d1_from_bernstein2() * bernstein2(t).
 inline Eigen::Array<Scalar, 3, 1> bernstein2(Scalar t) {
   const Scalar s = 1.0 - t;
