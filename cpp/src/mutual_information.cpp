@@ -173,14 +173,15 @@ class HistogramPass {
 
   /// Bins of add_group: a lane counts bin a in its byte a.
   static constexpr int kMaxGroupBins = 8;
-  /// Places per chunk of add_group (a lane counts at most kGroupChunk / 8 per byte).
+  /// Places per chunk of add_group.
   static constexpr int kGroupChunk = 512;
+  static_assert(kGroupChunk / 8 < 256, "a lane counts at most kGroupChunk / 8 pixels in a byte");
 
   /// The group of reference bin fb: `count` places of the grouped order, from their Ibar
   /// (x, as scatter() left it) and t* (ts).
   ///
   /// In a group only fa varies, and mostly little (here 57 % of the pixels are in the bin
-  /// that was the most frequent of the previous chunk, 81 % in it or in the most frequent
+  /// that was the most frequent of the previous chunk, 80 % in it or in the most frequent
   /// of the others). Chunk by chunk, the pixels of the previous chunk's most frequent bin
   /// have their moments summed in registers, 8 pixels per vector with no memory
   /// traffic, and the others are compressed into a queue; the queue's most frequent bin
@@ -199,21 +200,16 @@ class HistogramPass {
       const int m = std::min(kGroupChunk, count - b0);
       std::uint64_t counts = 0;
       const int queued = add_dominant<true>(x + b0, ts + b0, m, dom, queue_x_, queue_t_, counts);
-      const int hits = m - queued;
-      int best = dom, most = hits;  // the next chunk's bin: the first of the most frequent
-      for (int a = 0; a < nb; ++a) {
-        const int n = static_cast<int>(counts >> (8 * a) & 0xff);
-        if (n > most) best = a, most = n;
+      auto count = [counts](int a) { return static_cast<int>(counts >> (8 * a) & 0xff); };
+      int second = 0;  // the queue's most frequent bin, the first of equals
+      for (int a = 1; a < nb; ++a) {
+        if (count(a) > count(second)) second = a;
       }
       if (queued > 0) {
-        int second = 0;  // the queue's most frequent bin
-        for (int a = 1; a < nb; ++a) {
-          if ((counts >> (8 * a) & 0xff) > (counts >> (8 * second) & 0xff)) second = a;
-        }
         const int left = add_dominant<false>(queue_x_, queue_t_, queued, second, left_x_, left_t_, counts);
         for (int c0 = 0; c0 < left; c0 += kChunk) add_queue(left_x_ + c0, left_t_ + c0, std::min(kChunk, left - c0), fb);
       }
-      dom = best;
+      if (count(second) > m - queued) dom = second;  // the next chunk's bin: this one's most frequent
     }
     const Eigen::Matrix<Scalar, 4, 4>& p3 = bernstein3_from_power();
     for (int a = 0; a < nb; ++a) {  // the register sums into the pairs' Bernstein moments
@@ -310,7 +306,6 @@ class HistogramPass {
     const __m256i fafb = _mm256_add_epi32(_mm256_mullo_epi32(fa, _mm256_set1_epi32(nb)), fb);  // fa nb + fb
     _mm256_store_si256(reinterpret_cast<__m256i*>(pair_ + c), _mm256_add_epi32(_mm256_slli_epi32(fafb, 4), copy));
   }
-
 
   /// Adds the moments of the pixels [0, m) of bin dom (x, ts as for add_group) to the
   /// lanes of cells_[dom]; compresses the others' x and t* into qx, qt (whole vectors:
