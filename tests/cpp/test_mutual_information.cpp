@@ -6,8 +6,8 @@
 #include <cmath>
 #include <optional>
 #include <random>
-#include <utility>
 #include <stdexcept>
+#include <utility>
 
 #include <Eigen/Eigenvalues>
 
@@ -234,7 +234,9 @@ TEST(MutualInformation, CameraKernelMatchesTheGenericChainRule) {
 
 // Intensities within 1e-7 to 1e-3 (in Ibar) of the bin edges, where the histogram pass's
 // power moments (HistogramPass::add_group) cancel most when formed into the Parzen
-// weights: MI and its derivatives still match the generic chain rule's all-positive sums.
+// weights: MI and its derivatives still match the generic chain rule's all-positive sums
+// (the full Hessian, which divides by p_ij, only because it keeps the pixel-order pass:
+// with the grouped one it was 1.6e-10 off).
 TEST(MutualInformation, CameraKernelMatchesTheGenericChainRuleNearBinEdges) {
   const RowMatrixXd ref = textured(60, 80, 0.2), smooth = textured(60, 80, 0.35);
   std::mt19937_64 gen(11);
