@@ -1170,7 +1170,7 @@ MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>&
   ref_values.reserve(static_cast<std::size_t>(pixels_.size()));
   for_each_pixel(pixels_, [&](int r, int c) { ref_values.push_back(reference_(r, c)); });
   bins_ = ReferenceBins(pixels_.size(), [&](Eigen::Index k) { return ref_values[k]; }, n_bins);
-  if (n_bins <= kMaxPairBins) bins_.group_by_first(n_bins);  // only the per-pair gradient pass uses it
+  if (n_bins <= kMaxPairBins) bins_.group_by_first(n_bins);  // the per-pair scores, the grouped histogram
   if (depth_map) {
     if (depth_map->rows() != reference.rows() || depth_map->cols() != reference.cols()) {
       throw std::invalid_argument("depth: a depth map must have the reference's shape");

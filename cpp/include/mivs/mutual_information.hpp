@@ -52,9 +52,10 @@ struct ReferenceBins {
   std::vector<Scalar> t;
 
   /// The pixels grouped by `first` (a stable counting sort, so row-major inside
-  /// a group), for the gradient's scores: place p holds pixel sorted[p], the
-  /// group of bin f is [group[f], group[f + 1]), pixel k sits at rank[k], and
-  /// t_sorted[p] = t[sorted[p]]. Empty until group_by_first() is called.
+  /// a group), for the gradient's scores and the grouped histogram pass: place p
+  /// holds pixel sorted[p], the group of bin f is [group[f], group[f + 1]), pixel k
+  /// sits at rank[k], and t_sorted[p] = t[sorted[p]]. Empty until group_by_first()
+  /// is called.
   std::vector<int> sorted;
   std::vector<int> rank;
   std::vector<int> group;
@@ -97,9 +98,9 @@ MIDerivatives mi_derivatives(const Eigen::Ref<const Eigen::VectorXd>& image,
 ///
 /// The images given here are used as they are: the Gaussian prefilter of
 /// Sec. III-B-2 is applied by the caller (python/mivs/mi.py). Immutable after
-/// construction; every method is const and thread-safe. The gradient-only
-/// derivatives keep a per-thread scratch buffer (16 bytes per pixel of the
-/// largest kernel used on that thread) from call to call.
+/// construction; every method is const and thread-safe. The value, the histogram
+/// and the gradient-only derivatives keep a per-thread scratch buffer (up to 16
+/// bytes per pixel of the largest kernel used on that thread) from call to call.
 class MIKernel {
  public:
   /// reference: (H, W) in [0, 255]; mask: optional (H, W), non-zero = use;
