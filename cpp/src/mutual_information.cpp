@@ -175,7 +175,7 @@ class HistogramPass {
   static constexpr int kMaxGroupBins = 8;
   /// Places per chunk of add_group.
   static constexpr int kGroupChunk = 512;
-  static_assert(kGroupChunk / 8 < 256, "a lane counts at most kGroupChunk / 8 pixels in a byte");
+  static_assert(kGroupChunk / 8 < 256, "a lane's byte counts at most kGroupChunk / 8 pixels");
 
   /// The group of reference bin fb: `count` places of the grouped order, from their Ibar
   /// (x, as scatter() left it) and t* (ts).
@@ -190,26 +190,26 @@ class HistogramPass {
   /// multiply-adds and 6 masked adds per vector against 16 and 8 more products), formed
   /// into Bernstein moments per group. That conversion has signed terms
   /// (bernstein3_from_power), so a bin is known to rounding relative to the mass of the
-  /// pixels near it rather than to its own: the all-positive sums of add() keep the
-  /// relative precision of bins far smaller than their neighbours (mi_chain, Hessians).
+  /// pixels near it rather than to its own (negative moments, rounding alone, are set to
+  /// zero): the all-positive sums of add() keep the relative precision of bins far
+  /// smaller than their neighbours (mi_chain, Hessians).
   void add_group(const Scalar* x, const Scalar* ts, int count, int fb) {
     const int nb = hist_.n_bins;
     touched_ = 0;
     int dom = fb;  // at first the reference's own bin
     for (int b0 = 0; b0 < count; b0 += kGroupChunk) {
       const int m = std::min(kGroupChunk, count - b0);
-      std::uint64_t counts = 0;
-      const int queued = add_dominant<true>(x + b0, ts + b0, m, dom, queue_x_, queue_t_, counts);
-      auto count = [counts](int a) { return static_cast<int>(counts >> (8 * a) & 0xff); };
+      int count[kMaxGroupBins] = {};
+      const int queued = add_dominant<true>(x + b0, ts + b0, m, dom, queue_x_, queue_t_, count);
       int second = 0;  // the queue's most frequent bin, the first of equals
       for (int a = 1; a < nb; ++a) {
-        if (count(a) > count(second)) second = a;
+        if (count[a] > count[second]) second = a;
       }
       if (queued > 0) {
-        const int left = add_dominant<false>(queue_x_, queue_t_, queued, second, left_x_, left_t_, counts);
+        const int left = add_dominant<false>(queue_x_, queue_t_, queued, second, left_x_, left_t_, nullptr);
         for (int c0 = 0; c0 < left; c0 += kChunk) add_queue(left_x_ + c0, left_t_ + c0, std::min(kChunk, left - c0), fb);
       }
-      if (count(second) > m - queued) dom = second;  // the next chunk's bin: this one's most frequent
+      if (count[second] > m - queued) dom = second;  // the next chunk's bin: this one's most frequent
     }
     const Eigen::Matrix<Scalar, 4, 4>& p3 = bernstein3_from_power();
     for (int a = 0; a < nb; ++a) {  // the register sums into the pairs' Bernstein moments
@@ -217,8 +217,13 @@ class HistogramPass {
       const Scalar* cell = cells_ + a * 16 * kLanes;
       Eigen::Matrix<Scalar, 4, 4, Eigen::RowMajor> power;  // sum t^i t*^j
       for (int j = 0; j < 16; ++j) power(j / 4, j % 4) = j == 0 ? hits_[a] : sum_lanes(cell + j * kLanes);
+      // A Bernstein moment is a sum of non-negative products: below zero it is rounding
+      // alone (a tiny moment, e.g. sum (1 - t)^3 over pixels just below a bin edge, formed
+      // from moments of order one), and left there it could make a marginal negative
+      // under a positive bin, the MI's log of a negative ratio (NaN, seen for intensities
+      // within 1e-9 of a bin edge). Clamped, every bin and marginal stays >= 0.
       Eigen::Map<Eigen::Matrix<Scalar, 4, 4, Eigen::RowMajor>>(partial_ + 16 * (a * nb + fb)) +=
-          p3 * power * p3.transpose();
+          (p3 * power * p3.transpose()).cwiseMax(0.0);
     }
   }
 
@@ -309,11 +314,11 @@ class HistogramPass {
 
   /// Adds the moments of the pixels [0, m) of bin dom (x, ts as for add_group) to the
   /// lanes of cells_[dom]; compresses the others' x and t* into qx, qt (whole vectors:
-  /// they hold m + 8 values) and returns their number, with in `counts` (byte a) how
+  /// they hold m + 8 values) and returns their number, with (kCount) in counts[a] how
   /// many of them are in bin a.
   template <bool kCount>
   int add_dominant(const Scalar* x, const Scalar* ts, int m, int dom, Scalar* qx, Scalar* qt,
-                   std::uint64_t& counts) {
+                   int* counts) {
     const __m512i last = _mm512_set1_epi64(hist_.n_bins - 1), dv = _mm512_set1_epi64(dom);
     const __m512i one64 = _mm512_set1_epi64(1);
     const __m512d one = _mm512_set1_pd(1.0);
@@ -356,7 +361,13 @@ class HistogramPass {
       }
       hits_[dom] += hits;
     }
-    if (kCount) counts = static_cast<std::uint64_t>(_mm512_reduce_add_epi64(bytes));  // no byte above m / 8
+    if (kCount) {  // each lane's bytes apart: the sum of all could carry from one byte into the next
+      alignas(64) std::uint8_t lanes[64];
+      _mm512_store_si512(lanes, bytes);
+      for (int l = 0; l < 8; ++l) {
+        for (int a = 0; a < kMaxGroupBins; ++a) counts[a] += lanes[8 * l + a];
+      }
+    }
     return queued;
   }
 

@@ -265,6 +265,35 @@ TEST(MutualInformation, CameraKernelMatchesTheGenericChainRuleNearBinEdges) {
   }
 }
 
+// Just below a bin edge, (1 - t)^3 of the Parzen weight is tiny, and the grouped pass forms
+// its sum from power moments of order one: the rounding left there once made a marginal
+// negative under a positive bin and the MI NaN. Constant images and tiny ramps, within
+// 1e-15 to 1e-9 of every edge: finite, and the generic chain rule's all-positive sums.
+TEST(MutualInformation, FiniteAndExactJustBelowBinEdges) {
+  const RowMatrixXd ref = textured(40, 56, 0.2);
+  const mivs::Intrinsics cam{50.0, 52.0, 27.3, 19.6};
+  const mivs::MIKernel k(ref, std::nullopt, cam, 0.9, 8, 3);
+  for (int edge = 1; edge <= 8; ++edge) {
+    for (const double below : {1e-9, 1e-12, 1e-15}) {
+      for (const bool ramp : {false, true}) {
+        RowMatrixXd img(ref.rows(), ref.cols());
+        for (int r = 0; r < img.rows(); ++r) {
+          for (int c = 0; c < img.cols(); ++c) {
+            img(r, c) = (edge - below * (ramp ? 1 + (r * img.cols() + c) % 7 : 1)) * 255.0 / 8.0;
+          }
+        }
+        const PixelModel m = pixel_model(img, ref, cam, 0.9, 3);
+        const mivs::MIDerivatives d = k.derivatives(img, mivs::HessianKind::kNone);
+        const mivs::MIDerivatives e = mivs::mi_derivatives(m.a, m.b, m.J, nullptr, 8, mivs::HessianKind::kNone);
+        ASSERT_TRUE(std::isfinite(d.value) && d.gradient.allFinite()) << edge << " " << below << " " << ramp;
+        EXPECT_NEAR(d.value, e.value, 1e-14) << edge << " " << below << " " << ramp;
+        EXPECT_LE((d.gradient - e.gradient).norm(), 1e-11 * e.gradient.norm() + 1e-14) << edge << " " << below;
+        EXPECT_EQ(k.value(img), d.value);
+      }
+    }
+  }
+}
+
 TEST(MutualInformation, HessianAtTheDesiredImageIsNegativeDefinite) {
   const RowMatrixXd ref = textured(60, 80, 0.2);
   const mivs::MIKernel k(ref, std::nullopt, {70.0, 70.0, 39.5, 29.5}, 1.0, 8, 3);
