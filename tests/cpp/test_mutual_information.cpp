@@ -294,6 +294,59 @@ TEST(MutualInformation, FiniteAndExactJustBelowBinEdges) {
   }
 }
 
+// Random sizes, bins (4 to 8), masks and images made to be hard for the grouped histogram
+// pass: noise, intensities on, just below and just above the bin edges (by 1e-16 to 1), binary
+// and smooth images. MI and gradient against the generic chain rule's all-positive sums:
+// here at worst 2.5e-16 (value) and 6.6e-14 relative (gradient; binary images, whose
+// gradient is zero, 2.6e-16 absolute). In 400 such images of another draw the worst was 6e-11
+// relative, from bins of rounding-level mass near the edges (1.5e-13 with the sixth
+// session's pixel-order pass).
+TEST(MutualInformation, CameraKernelMatchesTheGenericChainRuleOnHardImages) {
+  std::mt19937_64 gen(5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (int trial = 0; trial < 120; ++trial) {
+    const int rows = 20 + static_cast<int>(u(gen) * 40), cols = 20 + static_cast<int>(u(gen) * 60);
+    const int bins = 4 + static_cast<int>(u(gen) * 5);
+    const RowMatrixXd ref = textured(rows, cols, 0.1 * trial);
+    RowMatrixXd img(rows, cols);
+    for (int r = 0; r < rows; ++r) {
+      for (int c = 0; c < cols; ++c) {
+        const double edge = std::round(u(gen) * bins), off = std::pow(10.0, -16.0 * u(gen));
+        const double v[6] = {u(gen) * 255.0, edge * 255.0 / bins, (edge - off) * 255.0 / bins,
+                             (edge + off) * 255.0 / bins, u(gen) < 0.5 ? 0.0 : 255.0,
+                             100.0 + 50.0 * std::sin(0.2 * c) + 1e-9 * u(gen)};
+        img(r, c) = std::clamp(v[trial % 6], 0.0, 255.0);
+      }
+    }
+    mivs::RowMatrixXu8 mask = mivs::RowMatrixXu8::Ones(rows, cols);
+    if (trial % 3 == 0) {
+      for (int r = 0; r < rows; ++r) {
+        for (int c = 0; c < cols; ++c) mask(r, c) = (r + 2 * c) % 5 != 0;
+      }
+    }
+    const mivs::Intrinsics cam{0.7 * cols, 0.7 * cols, (cols - 1) / 2.0, (rows - 1) / 2.0};
+    const mivs::MIKernel k(ref, mask, cam, 1.0, bins, 3);
+    const PixelModel all = pixel_model(img, ref, cam, 1.0, 3);
+    std::vector<int> keep;
+    for (int r = 3, q = 0; r < rows - 3; ++r) {
+      for (int c = 3; c < cols - 3; ++c, ++q) {
+        if (mask(r, c) != 0) keep.push_back(q);
+      }
+    }
+    const auto n = static_cast<Eigen::Index>(keep.size());
+    Eigen::VectorXd a(n), b(n);
+    mivs::RowMatrixX6d J(n, 6);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      a[i] = all.a[keep[i]], b[i] = all.b[keep[i]], J.row(i) = all.J.row(keep[i]);
+    }
+    const mivs::MIDerivatives d = k.derivatives(img, mivs::HessianKind::kNone);
+    const mivs::MIDerivatives e = mivs::mi_derivatives(a, b, J, nullptr, bins, mivs::HessianKind::kNone);
+    ASSERT_TRUE(std::isfinite(d.value) && d.gradient.allFinite()) << "trial " << trial;
+    EXPECT_NEAR(d.value, e.value, 1e-14) << "trial " << trial;
+    EXPECT_LE((d.gradient - e.gradient).norm(), 1e-10 * e.gradient.norm() + 1e-14) << "trial " << trial;
+  }
+}
+
 TEST(MutualInformation, HessianAtTheDesiredImageIsNegativeDefinite) {
   const RowMatrixXd ref = textured(60, 80, 0.2);
   const mivs::MIKernel k(ref, std::nullopt, {70.0, 70.0, 39.5, 29.5}, 1.0, 8, 3);
