@@ -452,8 +452,20 @@ class HistogramPass {
 #endif
 };
 
+/// Whether joint_histogram takes the pixels in the grouped order (given a buffer for it).
+bool histogram_by_groups(const ReferenceBins& bins, int n_bins) {
+#if defined(__AVX512F__) && defined(__AVX512DQ__)
+  return n_bins <= HistogramPass::kMaxGroupBins && !bins.sorted.empty();
+#else
+  (void)bins, (void)n_bins;
+  return false;
+#endif
+}
+
 /// The joint histogram of a source's pixels against the reference's bins; with
-/// `grouped`, also every pixel's Ibar in the grouped order (HistogramPass::add).
+/// `grouped`, also every pixel's Ibar in the grouped order, which the pass then
+/// works in where histogram_by_groups() says so (HistogramPass::add_group), else
+/// HistogramPass::add leaves it.
 /// The pass checks the values it reads: when one is out of range,
 /// src.reject_values() throws the error that names it.
 template <class Source>
@@ -461,7 +473,7 @@ JointHistogram joint_histogram(const Source& src, const ReferenceBins& bins, int
                                Scalar* grouped = nullptr) {
   HistogramPass pass(n_bins);
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
-  if (grouped != nullptr && n_bins <= HistogramPass::kMaxGroupBins) {
+  if (grouped != nullptr && histogram_by_groups(bins, n_bins)) {
     Eigen::Index k0 = 0;
     for (const PixelRun& run : src.runs()) {
       pass.scatter(src.values(run), run.count, &bins.rank[k0], grouped);
@@ -866,16 +878,6 @@ class CameraRowHessian {
   alignas(64) Scalar ub_[4 * kChunk], t1_[4 * kChunk], t2_[4 * kChunk];
 };
 
-/// Whether joint_histogram takes the pixels in the grouped order (given a buffer for it).
-bool histogram_by_groups(const ReferenceBins& bins, int n_bins) {
-#if defined(__AVX512F__) && defined(__AVX512DQ__)
-  return n_bins <= HistogramPass::kMaxGroupBins && !bins.sorted.empty();
-#else
-  (void)bins, (void)n_bins;
-  return false;
-#endif
-}
-
 /// At least n values of this thread's scratch space, kept from call to call: fresh
 /// buffers of the gradient pass's size (a few hundred KB) would take a page fault
 /// per 4 KiB on every call. Each thread has its own, so the kernels stay thread-safe.
@@ -1224,7 +1226,7 @@ MIDerivatives MIKernel::derivatives(const ImageRef& image, HessianKind kind) con
 JointHistogram MIKernel::histogram(const ImageRef& image) const {
   check_image(image);
   const CameraSource src(image, pixels_, camera_, 1.0 / depth_, inv_depth_, n_bins_);
-  const bool by_groups = histogram_by_groups(bins_, n_bins_);  // the pass of value() and derivatives()
+  const bool by_groups = histogram_by_groups(bins_, n_bins_);  // the pass of value(), gradient-only derivatives()
   return joint_histogram(src, bins_, n_bins_, by_groups ? scratch(static_cast<std::size_t>(src.size())) : nullptr);
 }
 
