@@ -455,7 +455,7 @@ class HistogramPass {
 /// Whether joint_histogram takes the pixels in the grouped order (given a buffer for it).
 bool histogram_by_groups(const ReferenceBins& bins, int n_bins) {
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
-  return n_bins <= HistogramPass::kMaxGroupBins && !bins.sorted.empty();
+  return n_bins <= HistogramPass::kMaxGroupBins && !bins.rank.empty();
 #else
   (void)bins, (void)n_bins;
   return false;
@@ -543,7 +543,8 @@ class GroupedScores {
   GroupedScores(const GroupedScores&) = delete;  // table_ points into c_
   GroupedScores& operator=(const GroupedScores&) = delete;
 
-  /// scores[k] for every pixel k, from the pixels' Ibar in the grouped order.
+  /// scores[p] for every place p of the grouped order, from the pixels' Ibar there
+  /// (scores may be ibar: each place is read before it is written).
   void run(const Scalar* ibar, const ReferenceBins& bins, Scalar* scores) const {
     for (int fb = 0; fb < nb_; ++fb) {
       int p = bins.group[fb];
@@ -560,7 +561,7 @@ class GroupedScores {
         const Scalar* qa = q + a.first;
         Scalar cm[4];
         for (int m = 0; m < 4; ++m) cm[m] = (qa[(3 * m + 2) * l] * t + qa[(3 * m + 1) * l]) * t + qa[3 * m * l];
-        scores[bins.sorted[p]] = ((cm[3] * ts + cm[2]) * ts + cm[1]) * ts + cm[0];
+        scores[p] = ((cm[3] * ts + cm[2]) * ts + cm[1]) * ts + cm[0];
       }
     }
   }
@@ -598,11 +599,7 @@ class GroupedScores {
         cm[m] = _mm512_fmadd_pd(_mm512_fmadd_pd(lookup(i + 2, fa), t, lookup(i + 1, fa)), t, lookup(i, fa));
       }
       const __m512d s = _mm512_fmadd_pd(_mm512_fmadd_pd(_mm512_fmadd_pd(cm[3], ts, cm[2]), ts, cm[1]), ts, cm[0]);
-      // back to pixel order: plain stores (a scatter instruction is slower here)
-      alignas(64) Scalar out[8];
-      _mm512_store_pd(out, s);
-      const int* k = &bins.sorted[p];
-      for (int l = 0; l < 8; ++l) scores[k[l]] = out[l];
+      _mm512_storeu_pd(scores + p, s);
     }
     return p;
   }
@@ -904,17 +901,20 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
 
   const bool with_hessian = kind != HessianKind::kNone;
   // The gradient alone of a camera (the work of eq. (21)): the histogram pass
-  // also leaves every Ibar in the grouped order, GroupedScores forms all the
-  // scores from it, and row_gradient sums them row by row.
+  // also leaves every Ibar in the grouped order, GroupedScores replaces each with
+  // its score, and row_gradient sums them row by row, each pixel's gathered from
+  // its place (rank). In place and gathered, not stored back in pixel order: a
+  // second buffer of N values made the call's data outgrow the 2 MB L2 of the
+  // machine measured (README, kernel speed).
   const bool grouped = Source::kRowGradient && with_gradient && !with_hessian && n_bins <= kMaxPairBins &&
-                       !bins.sorted.empty();
+                       !bins.rank.empty();
   // The Hessians keep the all-positive sums of the pixel-order pass: their first-order terms
   // divide by p_ij, which the grouped pass's power moments know only to ~1e-18 absolute (for
   // intensities within 1e-7 to 1e-3 of the bin edges, 1.6e-10 relative error in the full
   // Hessian against 3e-15; the value stayed within 3e-16 there and the gradient within 4e-14,
   // tests/cpp: CameraKernelMatchesTheGenericChainRuleNearBinEdges).
   const bool by_groups = !with_hessian && histogram_by_groups(bins, n_bins);
-  Scalar* ibar = grouped || by_groups ? scratch(2 * static_cast<std::size_t>(n)) : nullptr;  // then the scores
+  Scalar* ibar = grouped || by_groups ? scratch(static_cast<std::size_t>(n) + 8) : nullptr;  // then the scores
   const JointHistogram h = joint_histogram(src, bins, n_bins, ibar);
   out.value = mutual_information(h);
   if (!with_gradient) return out;
@@ -924,11 +924,10 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   Scalar grad[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
   if constexpr (Source::kRowGradient) {
     if (grouped) {
-      Scalar* pixel_scores = ibar + n;
-      GroupedScores(g, h).run(ibar, bins, pixel_scores);
+      GroupedScores(g, h).run(ibar, bins, ibar);
       Eigen::Index k0 = 0;
       for (const PixelRun& run : src.runs()) {
-        src.row_gradient(run, k0, pixel_scores + k0, grad);
+        src.row_gradient(run, k0, ibar, grad, &bins.rank[k0]);
         k0 += run.count;
       }
     }
@@ -1081,10 +1080,11 @@ struct CameraSource {
 
   static constexpr bool kRowGradient = true;
 
-  /// g += sum over the run of scores[c] dI/dv, in raw units.
-  void row_gradient(const PixelRun& run, Eigen::Index k0, const Scalar* scores, Scalar* g) const {
+  /// g += sum over the run of scores[c] dI/dv (scores[index[c]] with an index), in raw units.
+  void row_gradient(const PixelRun& run, Eigen::Index k0, const Scalar* scores, Scalar* g,
+                    const int* index = nullptr) const {
     add_row_jacobian_sum(img, stride, run.row, run.col, run.count, scores, cam, inv_z,
-                         inv_depth != nullptr ? inv_depth + k0 : nullptr, g);
+                         inv_depth != nullptr ? inv_depth + k0 : nullptr, g, index);
   }
 
   void jacobian(const PixelRun& run, int c, Eigen::Index k, Scalar* out) const {
@@ -1127,12 +1127,10 @@ void ReferenceBins::group_by_first(int n_bins) {
   for (const int f : first) ++group[f + 1];
   for (int f = 0; f < n_bins; ++f) group[f + 1] += group[f];
   std::vector<int> next(group.begin(), group.end() - 1);
-  sorted.resize(first.size());
   rank.resize(first.size());
   t_sorted.resize(first.size());
   for (int k = 0; k < n; ++k) {
     const int p = next[first[k]]++;
-    sorted[p] = k;
     rank[k] = p;
     t_sorted[p] = t[k];
   }

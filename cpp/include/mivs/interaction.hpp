@@ -48,15 +48,17 @@ inline void image_jacobian(Scalar ix, Scalar iy, Scalar x, Scalar y, Scalar inv_
 
 namespace detail {
 
-/// The moments of add_row_jacobian_sum, kLanes partial sums each (sum_lanes).
+/// The moments of add_row_jacobian_sum, kLanes partial sums each (sum_lanes); pixel c's
+/// weight is a[c], or a[index[c]] with an index.
 template <bool kDepthMap>
-inline void row_moments(const Scalar* p, Eigen::Index stride, int count, const Scalar* a, Scalar x0, Scalar inv_px,
-                        const Scalar* inv_depth, Scalar* out) {
+inline void row_moments(const Scalar* p, Eigen::Index stride, int count, const Scalar* a, const int* index,
+                        Scalar x0, Scalar inv_px, const Scalar* inv_depth, Scalar* out) {
   constexpr int kSums = kDepthMap ? 8 : 5;
   Scalar acc[kSums][kLanes] = {};
   auto add = [&](int c, int l) MIVS_ALWAYS_INLINE {
-    const Scalar ac = a[c] * (p[c + 1] - p[c - 1]);  // 2 a Ix / px
-    const Scalar bc = a[c] * (p[c + stride] - p[c - stride]);
+    const Scalar ak = index != nullptr ? a[index[c]] : a[c];
+    const Scalar ac = ak * (p[c + 1] - p[c - 1]);  // 2 a Ix / px
+    const Scalar bc = ak * (p[c + stride] - p[c - stride]);
     const Scalar x = x0 + c * inv_px;
     acc[0][l] += ac;
     acc[1][l] += bc;
@@ -80,7 +82,9 @@ inline void row_moments(const Scalar* p, Eigen::Index stride, int count, const S
     __m512d column = _mm512_set_pd(7, 6, 5, 4, 3, 2, 1, 0);  // c + l, exact
     for (; c + kLanes <= count; c += kLanes, column = _mm512_add_pd(column, step)) {
       const __m512d x = _mm512_fmadd_pd(column, scale, origin);
-      const __m512d w = _mm512_loadu_pd(a + c);
+      const __m512d w = index != nullptr
+                            ? _mm512_i32gather_pd(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(index + c)), a, 8)
+                            : _mm512_loadu_pd(a + c);
       const __m512d ac = _mm512_mul_pd(w, _mm512_sub_pd(_mm512_loadu_pd(p + c + 1), _mm512_loadu_pd(p + c - 1)));
       const __m512d bc =
           _mm512_mul_pd(w, _mm512_sub_pd(_mm512_loadu_pd(p + c + stride), _mm512_loadu_pd(p + c - stride)));
@@ -106,7 +110,8 @@ inline void row_moments(const Scalar* p, Eigen::Index stride, int count, const S
 /// Adds to g[6] the sum over one run of pixels of a_k J_I_v,k, the image
 /// Jacobian of `image` (row-major, `stride` values per row) at the pixels
 /// (row, col + c), c < count, for a plane at constant depth 1/inv_z, or at the
-/// per-pixel depths 1/inv_depth[c] when inv_depth is not null.
+/// per-pixel depths 1/inv_depth[c] when inv_depth is not null; a_k = a[c], or
+/// a[index[c]] when index is not null (MI scores left in another order).
 ///
 /// With J_I_v written out (image_jacobian), the row has one y, and the six
 /// sums need only five moments of x per pixel,
@@ -115,15 +120,15 @@ inline void row_moments(const Scalar* p, Eigen::Index stride, int count, const S
 /// differences of image_gradient.hpp in metric units (times px, py).
 inline void add_row_jacobian_sum(const Scalar* image, Eigen::Index stride, int row, int col, int count,
                                  const Scalar* a, const Intrinsics& cam, Scalar inv_z, const Scalar* inv_depth,
-                                 Scalar* g) {
+                                 Scalar* g, const int* index = nullptr) {
   const Scalar* p = image + row * stride + col;
   const Scalar inv_px = 1.0 / cam.px;
   const Scalar x0 = (col - cam.u0) * inv_px, y = (row - cam.v0) / cam.py;
   Scalar m[8] = {};
   if (inv_depth != nullptr) {
-    detail::row_moments<true>(p, stride, count, a, x0, inv_px, inv_depth, m);
+    detail::row_moments<true>(p, stride, count, a, index, x0, inv_px, inv_depth, m);
   } else {
-    detail::row_moments<false>(p, stride, count, a, x0, inv_px, nullptr, m);
+    detail::row_moments<false>(p, stride, count, a, index, x0, inv_px, nullptr, m);
   }
   Scalar sa = m[0], sb = m[1], sax = m[2], sbx = m[3], saxx = m[4], saz = m[5], sbz = m[6], saxz = m[7];
   const Scalar fx = 0.5 * cam.px, fy = 0.5 * cam.py;

@@ -52,16 +52,14 @@ struct ReferenceBins {
   std::vector<Scalar> t;
 
   /// The pixels grouped by `first` (a stable counting sort, so row-major inside
-  /// a group), for the gradient's scores and the grouped histogram pass: place p
-  /// holds pixel sorted[p], the group of bin f is [group[f], group[f + 1]), pixel k
-  /// sits at rank[k], and t_sorted[p] = t[sorted[p]]. Empty until group_by_first()
-  /// is called.
-  std::vector<int> sorted;
+  /// a group), for the gradient's scores and the grouped histogram pass: pixel k
+  /// sits at place rank[k], the group of bin f is the places [group[f], group[f + 1]),
+  /// and t_sorted[rank[k]] = t[k]. Empty until group_by_first() is called.
   std::vector<int> rank;
   std::vector<int> group;
   std::vector<Scalar> t_sorted;
 
-  /// Fills sorted, rank, group and t_sorted.
+  /// Fills rank, group and t_sorted.
   void group_by_first(int n_bins);
 };
 
