@@ -890,8 +890,8 @@ Scalar* scratch(std::size_t n) {
 /// the c-th of its run, raw units, into a plain array: Eigen temporaries in
 /// this loop cost store-forwarding stalls), add_second_order(run, c, k, w, J, c2, h)
 /// (h += w J^T J + c2 d2I_k/dv2, upper triangle, J = dIbar_k/dv), and, when
-/// kRowGradient is true, row_gradient(run, k0, scores, g): g += the run's sum of
-/// scores[c] dI/dv, for the gradient-only path.
+/// kRowGradient is true, jacobian_sum() and add_scores(run, k0, scores, index, sum):
+/// sum += the run's scores times dI/dv (JacobianSum), for the gradient of a camera.
 template <class Source>
 MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins, HessianKind kind,
                        bool with_gradient) {
@@ -902,7 +902,7 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   const bool with_hessian = kind != HessianKind::kNone;
   // The gradient alone of a camera (the work of eq. (21)): the histogram pass
   // also leaves every Ibar in the grouped order, GroupedScores replaces each with
-  // its score, and row_gradient sums them row by row, each pixel's gathered from
+  // its score, and add_scores sums them row by row, each pixel's gathered from
   // its place (rank). In place and gathered, not stored back in pixel order: a
   // second buffer of N values made the call's data outgrow the 2 MB L2 of the
   // machine measured (README, kernel speed).
@@ -925,11 +925,13 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   if constexpr (Source::kRowGradient) {
     if (grouped) {
       GroupedScores(g, h).run(ibar, bins, ibar);
+      JacobianSum sum = src.jacobian_sum();
       Eigen::Index k0 = 0;
       for (const PixelRun& run : src.runs()) {
-        src.row_gradient(run, k0, ibar, grad, &bins.rank[k0]);
+        src.add_scores(run, k0, ibar, &bins.rank[k0], sum);
         k0 += run.count;
       }
+      sum.finish(grad);
     }
   }
   std::vector<RowVector6> dp(with_hessian ? h.joint.size() : 0, RowVector6::Zero());
@@ -940,14 +942,16 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
     if (with_hessian && n_bins <= kMaxPairBins && src.inv_depth == nullptr) {
       by_rows = true;
       CameraRowHessian rows(g, h, full);
+      JacobianSum sum = src.jacobian_sum();
       std::vector<Scalar> scores;
       Eigen::Index k0 = 0;
       for (const PixelRun& run : src.runs()) {
         scores.resize(static_cast<std::size_t>(run.count));
         rows.add_run(src, run, &bins.first[k0], &bins.t[k0], scores.data(), second);
-        src.row_gradient(run, k0, scores.data(), grad);
+        src.add_scores(run, k0, scores.data(), nullptr, sum);
         k0 += run.count;
       }
+      sum.finish(grad);
       dp = rows.dp(h);
     }
   }
@@ -1080,11 +1084,15 @@ struct CameraSource {
 
   static constexpr bool kRowGradient = true;
 
-  /// g += sum over the run of scores[c] dI/dv (scores[index[c]] with an index), in raw units.
-  void row_gradient(const PixelRun& run, Eigen::Index k0, const Scalar* scores, Scalar* g,
-                    const int* index = nullptr) const {
-    add_row_jacobian_sum(img, stride, run.row, run.col, run.count, scores, cam, inv_z,
-                         inv_depth != nullptr ? inv_depth + k0 : nullptr, g, index);
+  /// The sum of scores times dI/dv that add_scores adds to.
+  JacobianSum jacobian_sum() const { return JacobianSum(cam, inv_z); }
+
+  /// sum += the run's scores[c] dI/dv (scores[index[c]] with an index), in raw units;
+  /// pixel k0 is the run's first.
+  void add_scores(const PixelRun& run, Eigen::Index k0, const Scalar* scores, const int* index,
+                  JacobianSum& sum) const {
+    sum.add_run(img, stride, run.row, run.col, run.count, scores, index,
+                inv_depth != nullptr ? inv_depth + k0 : nullptr);
   }
 
   void jacobian(const PixelRun& run, int c, Eigen::Index k, Scalar* out) const {

@@ -62,6 +62,7 @@ PhotometricTerms PhotometricKernel::compute_terms(const ImageRef& image, const I
   const Eigen::Index stride = interaction_image.outerStride();
   // Plain scalar accumulators: Eigen temporaries here cost store-forwarding stalls.
   Scalar rhs[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+  JacobianSum rhs_sum(camera_, inv_z);
   std::vector<Scalar> e;
   Scalar cost_lanes[kLanes] = {};  // partial sums of the cost (sum_lanes)
   for (const PixelRun& run : pixels_.runs()) {
@@ -80,7 +81,7 @@ PhotometricTerms PhotometricKernel::compute_terms(const ImageRef& image, const I
       ep[c] = cur[c] - ref[c];
       cost_lanes[l] += ep[c] * ep[c];
     }
-    add_row_jacobian_sum(g, stride, run.row, run.col, run.count, e.data(), camera_, inv_z, nullptr, rhs);
+    rhs_sum.add_run(g, stride, run.row, run.col, run.count, e.data(), nullptr, nullptr);
     if (!with_normal) continue;
     for (int c = 0; c < run.count; ++c) {
       const PixelGradient d = gradient_at(g, stride, run.row, run.col + c);
@@ -93,6 +94,7 @@ PhotometricTerms PhotometricKernel::compute_terms(const ImageRef& image, const I
     }
   }
   t.cost = sum_lanes(cost_lanes);
+  rhs_sum.finish(rhs);
   for (int a = 0; a < 6; ++a) t.rhs[a] = rhs[a];
   if (with_normal) t.normal.triangularView<Eigen::StrictlyLower>() = t.normal.transpose();
   return t;

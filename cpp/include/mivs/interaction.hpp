@@ -46,102 +46,130 @@ inline void image_jacobian(Scalar ix, Scalar iy, Scalar x, Scalar y, Scalar inv_
   J[5] = iy * x - ix * y;
 }
 
-namespace detail {
-
-/// The moments of add_row_jacobian_sum, kLanes partial sums each (sum_lanes); pixel c's
-/// weight is a[c], or a[index[c]] with an index.
-template <bool kDepthMap>
-inline void row_moments(const Scalar* p, Eigen::Index stride, int count, const Scalar* a, const int* index,
-                        Scalar x0, Scalar inv_px, const Scalar* inv_depth, Scalar* out) {
-  constexpr int kSums = kDepthMap ? 8 : 5;
-  Scalar acc[kSums][kLanes] = {};
-  auto add = [&](int c, int l) MIVS_ALWAYS_INLINE {
-    const Scalar ak = index != nullptr ? a[index[c]] : a[c];
-    const Scalar ac = ak * (p[c + 1] - p[c - 1]);  // 2 a Ix / px
-    const Scalar bc = ak * (p[c + stride] - p[c - stride]);
-    const Scalar x = x0 + c * inv_px;
-    acc[0][l] += ac;
-    acc[1][l] += bc;
-    acc[2][l] += ac * x;
-    acc[3][l] += bc * x;
-    acc[4][l] += ac * x * x;
-    if constexpr (kDepthMap) {
-      acc[5][l] += ac * inv_depth[c];
-      acc[6][l] += bc * inv_depth[c];
-      acc[7][l] += ac * x * inv_depth[c];
-    }
-  };
-  int c = 0;
-#if defined(__AVX512F__)
-  if constexpr (!kDepthMap && kLanes == 8) {
-    // the same sums, lane l of each register holding acc[.][l]: the compiler's own
-    // code for the loop below keeps 4-wide halves and forms x from integers
-    __m512d s[kSums];
-    for (int j = 0; j < kSums; ++j) s[j] = _mm512_setzero_pd();
-    const __m512d step = _mm512_set1_pd(kLanes), scale = _mm512_set1_pd(inv_px), origin = _mm512_set1_pd(x0);
-    __m512d column = _mm512_set_pd(7, 6, 5, 4, 3, 2, 1, 0);  // c + l, exact
-    for (; c + kLanes <= count; c += kLanes, column = _mm512_add_pd(column, step)) {
-      const __m512d x = _mm512_fmadd_pd(column, scale, origin);
-      const __m512d w = index != nullptr
-                            ? _mm512_i32gather_pd(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(index + c)), a, 8)
-                            : _mm512_loadu_pd(a + c);
-      const __m512d ac = _mm512_mul_pd(w, _mm512_sub_pd(_mm512_loadu_pd(p + c + 1), _mm512_loadu_pd(p + c - 1)));
-      const __m512d bc =
-          _mm512_mul_pd(w, _mm512_sub_pd(_mm512_loadu_pd(p + c + stride), _mm512_loadu_pd(p + c - stride)));
-      const __m512d acx = _mm512_mul_pd(ac, x);
-      s[0] = _mm512_add_pd(s[0], ac);
-      s[1] = _mm512_add_pd(s[1], bc);
-      s[2] = _mm512_add_pd(s[2], acx);
-      s[3] = _mm512_fmadd_pd(bc, x, s[3]);
-      s[4] = _mm512_fmadd_pd(acx, x, s[4]);
-    }
-    for (int j = 0; j < kSums; ++j) _mm512_storeu_pd(acc[j], s[j]);
-  }
-#endif
-  for (; c + kLanes <= count; c += kLanes) {
-    for (int l = 0; l < kLanes; ++l) add(c + l, l);
-  }
-  for (int l = 0; c < count; ++c, ++l) add(c, l);
-  for (int j = 0; j < kSums; ++j) out[j] = sum_lanes(acc[j]);
-}
-
-}  // namespace detail
-
-/// Adds to g[6] the sum over one run of pixels of a_k J_I_v,k, the image
-/// Jacobian of `image` (row-major, `stride` values per row) at the pixels
-/// (row, col + c), c < count, for a plane at constant depth 1/inv_z, or at the
-/// per-pixel depths 1/inv_depth[c] when inv_depth is not null; a_k = a[c], or
-/// a[index[c]] when index is not null (MI scores left in another order).
+/// Sums a_k J_I_v,k over runs of pixels, J_I_v,k the image Jacobian (image_jacobian) of
+/// `image` (row-major, `stride` values per row) at pixel k, for a plane at constant depth
+/// 1/inv_z or, with a depth map, at per-pixel depths.
 ///
-/// With J_I_v written out (image_jacobian), the row has one y, and the six
-/// sums need only five moments of x per pixel,
+/// With J_I_v written out, a run (one row, one y) needs only five moments of x per pixel,
 ///   A = sum a Ix, B = sum a Iy, Ax = sum a Ix x, Bx = sum a Iy x, Axx = sum a Ix x^2,
-/// plus Az = sum a Ix / Z, Bz, Axz with a depth map; Ix, Iy are the central
-/// differences of image_gradient.hpp in metric units (times px, py).
-inline void add_row_jacobian_sum(const Scalar* image, Eigen::Index stride, int row, int col, int count,
-                                 const Scalar* a, const Intrinsics& cam, Scalar inv_z, const Scalar* inv_depth,
-                                 Scalar* g, const int* index = nullptr) {
-  const Scalar* p = image + row * stride + col;
-  const Scalar inv_px = 1.0 / cam.px;
-  const Scalar x0 = (col - cam.u0) * inv_px, y = (row - cam.v0) / cam.py;
-  Scalar m[8] = {};
-  if (inv_depth != nullptr) {
-    detail::row_moments<true>(p, stride, count, a, index, x0, inv_px, inv_depth, m);
-  } else {
-    detail::row_moments<false>(p, stride, count, a, index, x0, inv_px, nullptr, m);
+/// plus Az = sum a Ix / Z, Bz, Axz with a depth map; Ix, Iy are the central differences
+/// of image_gradient.hpp in metric units (times px, py). Each run's moments stay kLanes
+/// partial sums, which add_run weights by the run's y and adds to six lane-wise sums, one
+/// per twist component; finish() sums the lanes once, in a fixed order, so the result
+/// depends on the input only.
+class JacobianSum {
+ public:
+  JacobianSum(const Intrinsics& cam, Scalar inv_z)
+      : cam_(cam), inv_px_(1.0 / cam.px), inv_py_(1.0 / cam.py), inv_z_(inv_z) {}
+
+  /// Adds the run of pixels (row, col + c), c < count, with weights a_k = a[c], or
+  /// a[index[c]] when index is not null (MI scores left in another order), at the depths
+  /// 1/inv_depth[c] when inv_depth is not null (then every run must have them).
+  void add_run(const Scalar* image, Eigen::Index stride, int row, int col, int count, const Scalar* a,
+               const int* index, const Scalar* inv_depth) {
+    const Scalar* p = image + row * stride + col;
+    const Scalar x0 = (col - cam_.u0) * inv_px_, y = (row - cam_.v0) * inv_py_;
+    alignas(64) Scalar m[8][kLanes];
+    if (inv_depth != nullptr) {
+      depth_map_ = true;
+      moments<true>(p, stride, count, a, index, x0, inv_depth, m);
+    } else {
+      moments<false>(p, stride, count, a, index, x0, nullptr, m);
+    }
+    const Scalar fx = 0.5 * cam_.px, fy = 0.5 * cam_.py, yy = 1.0 + y * y;
+    for (int l = 0; l < kLanes; ++l) {
+      const Scalar sa = fx * m[0][l], sb = fy * m[1][l], sax = fx * m[2][l], sbx = fy * m[3][l];
+      const Scalar saxx = fx * m[4][l];
+      // g[0 .. 2] before the factor 1/Z of constant depth, or with the per-pixel 1/Z
+      const Scalar za = inv_depth != nullptr ? fx * m[5][l] : sa;
+      const Scalar zb = inv_depth != nullptr ? fy * m[6][l] : sb;
+      const Scalar zax = inv_depth != nullptr ? fx * m[7][l] : sax;
+      acc_[0][l] += za;
+      acc_[1][l] += zb;
+      acc_[2][l] -= zax + y * zb;
+      acc_[3][l] -= y * sax + yy * sb;
+      acc_[4][l] += sa + saxx + y * sbx;
+      acc_[5][l] += sbx - y * sa;
+    }
   }
-  Scalar sa = m[0], sb = m[1], sax = m[2], sbx = m[3], saxx = m[4], saz = m[5], sbz = m[6], saxz = m[7];
-  const Scalar fx = 0.5 * cam.px, fy = 0.5 * cam.py;
-  sa *= fx, sax *= fx, saxx *= fx, saz *= fx, saxz *= fx;
-  sb *= fy, sbx *= fy, sbz *= fy;
-  if (inv_depth != nullptr) inv_z = 0.0;  // the *z sums hold 1/Z
-  g[0] += inv_z * sa + saz;
-  g[1] += inv_z * sb + sbz;
-  g[2] -= inv_z * (sax + y * sb) + saxz + y * sbz;
-  g[3] -= y * sax + (1.0 + y * y) * sb;
-  g[4] += sa + saxx + y * sbx;
-  g[5] += sbx - y * sa;
-}
+
+  /// g[6] += the sums of the runs added, in raw units (dI/dv).
+  void finish(Scalar* g) const {
+    const Scalar iz = depth_map_ ? 1.0 : inv_z_;
+    for (int d = 0; d < 6; ++d) g[d] += (d < 3 ? iz : 1.0) * sum_lanes(acc_[d]);
+  }
+
+ private:
+  /// m[j][l]: lane l of the run's moment j (A, B, Ax, Bx, Axx, then Az, Bz, Axz), pixel c
+  /// in lane c mod kLanes; a 2 Ix / px and a 2 Iy / py before the factors of add_run.
+  template <bool kDepthMap>
+  void moments(const Scalar* p, Eigen::Index stride, int count, const Scalar* a, const int* index, Scalar x0,
+               const Scalar* inv_depth, Scalar (&m)[8][kLanes]) const {
+    constexpr int kSums = kDepthMap ? 8 : 5;
+    int c = 0;
+#if defined(__AVX512F__)
+    if constexpr (kLanes == 8) {
+      __m512d s[kSums];
+      for (int j = 0; j < kSums; ++j) s[j] = _mm512_setzero_pd();
+      const __m512d step = _mm512_set1_pd(kLanes), scale = _mm512_set1_pd(inv_px_), origin = _mm512_set1_pd(x0);
+      __m512d column = _mm512_set_pd(7, 6, 5, 4, 3, 2, 1, 0);  // c + l, exact
+      // the last vector masked: its lanes past count load zeros and add nothing
+      for (; c < count; c += kLanes, column = _mm512_add_pd(column, step)) {
+        const auto k = static_cast<__mmask8>(count - c >= kLanes ? 0xff : (1u << (count - c)) - 1);
+        const __m512d x = _mm512_fmadd_pd(column, scale, origin);
+        const __m512d w =
+            index != nullptr
+                ? _mm512_mask_i32gather_pd(_mm512_setzero_pd(), k,
+                                           _mm256_maskz_loadu_epi32(k, index + c), a, 8)
+                : _mm512_maskz_loadu_pd(k, a + c);
+        const __m512d ac =
+            _mm512_mul_pd(w, _mm512_sub_pd(_mm512_maskz_loadu_pd(k, p + c + 1), _mm512_maskz_loadu_pd(k, p + c - 1)));
+        const __m512d bc = _mm512_mul_pd(
+            w, _mm512_sub_pd(_mm512_maskz_loadu_pd(k, p + c + stride), _mm512_maskz_loadu_pd(k, p + c - stride)));
+        const __m512d acx = _mm512_mul_pd(ac, x);
+        s[0] = _mm512_add_pd(s[0], ac);
+        s[1] = _mm512_add_pd(s[1], bc);
+        s[2] = _mm512_add_pd(s[2], acx);
+        s[3] = _mm512_fmadd_pd(bc, x, s[3]);
+        s[4] = _mm512_fmadd_pd(acx, x, s[4]);
+        if constexpr (kDepthMap) {
+          const __m512d iz = _mm512_maskz_loadu_pd(k, inv_depth + c);
+          s[5] = _mm512_fmadd_pd(ac, iz, s[5]);
+          s[6] = _mm512_fmadd_pd(bc, iz, s[6]);
+          s[7] = _mm512_fmadd_pd(acx, iz, s[7]);
+        }
+      }
+      for (int j = 0; j < kSums; ++j) _mm512_store_pd(m[j], s[j]);
+      return;
+    }
+#endif
+    for (int j = 0; j < kSums; ++j) {
+      for (int l = 0; l < kLanes; ++l) m[j][l] = 0.0;
+    }
+    for (int l = 0; c < count; ++c, l = (l + 1) % kLanes) {
+      const Scalar ak = index != nullptr ? a[index[c]] : a[c];
+      const Scalar ac = ak * (p[c + 1] - p[c - 1]);
+      const Scalar bc = ak * (p[c + stride] - p[c - stride]);
+      const Scalar x = x0 + c * inv_px_;
+      const Scalar acx = ac * x;
+      m[0][l] += ac;
+      m[1][l] += bc;
+      m[2][l] += acx;
+      m[3][l] += bc * x;
+      m[4][l] += acx * x;
+      if constexpr (kDepthMap) {
+        m[5][l] += ac * inv_depth[c];
+        m[6][l] += bc * inv_depth[c];
+        m[7][l] += acx * inv_depth[c];
+      }
+    }
+  }
+
+  Intrinsics cam_;
+  Scalar inv_px_, inv_py_, inv_z_;
+  bool depth_map_ = false;
+  alignas(64) Scalar acc_[6][kLanes] = {};
+};
 
 /// Hessians of the inverse image motion, x_old = g(v, x), for a fronto-parallel
 /// plane at depth Z (the constant-depth assumption of [DM11, Sec. IV-A]).
