@@ -1,14 +1,21 @@
 """Paired A/B timing of two versions of the C++ kernel in one process (never a CI gate).
 
-    python benchmarks/ab_kernel.py [--old REV] [--new REV] [--rounds 1500]
+    python benchmarks/ab_kernel.py [--old REV] [--new REV] [--rounds 1500] [--batch 10]
 
 On a shared machine the speed of the core changes from second to second, so two
 builds timed one after the other differ by more than a 5 % change in the code
 (the reason the kernel-speed section quotes runs in alternating pairs). This
 script compiles both versions of cpp/ into one program, each in its own
-namespace, and times them on the same images in the pattern old, new, old; it
-prints each version's min and median and the median of the per-round ratios
+namespace, and times them on the same images in rounds of old, new, old, each
+a batch of calls of one version whose median is kept; it prints each version's
+min and median (of those batch medians) and the median of the per-round ratios
 new / (mean of the two olds), which the load of the moment cancels out of.
+
+--batch: calls of one version in a row (default 10). Within a batch the version's
+data (about 2 MB at 320x240) stays in the L2 cache from call to call, as in a servo
+loop; with --batch 1 every call follows one of the other version and finds its
+data evicted, which measured ~3 % slower and penalises data-hungry changes
+(the figures of the README before this option were taken that way).
 
 --old: a git revision (default HEAD); --new: a revision, or the working tree
 (default). Needs g++ and the Eigen headers (the system's, or the cmeel-eigen
@@ -69,7 +76,7 @@ void* b_make(const double*, int, int, double); double b_run(void*, const double*
 }
 static double now() { timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts); return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6; }
 int main(int argc, char** argv) {
-  const int h = std::atoi(argv[1]), w = std::atoi(argv[2]), rounds = std::atoi(argv[5]);
+  const int h = std::atoi(argv[1]), w = std::atoi(argv[2]), rounds = std::atoi(argv[5]), batch = std::atoi(argv[7]);
   const double f = std::atof(argv[6]);
   std::vector<double> ref(h * w), img(h * w);
   std::ifstream(argv[3], std::ios::binary).read(reinterpret_cast<char*>(ref.data()), h * w * 8);
@@ -78,16 +85,26 @@ int main(int argc, char** argv) {
   void* b = b_make(ref.data(), h, w, f);
   const char* names[] = {"MI value", "MI + gradient", "MI + gradient + full Hessian"};
   for (int what = 0; what < 3; ++what) {
-    const int n = what == 2 ? rounds / 4 + 1 : rounds;
+    const int n = std::max(1, (what == 2 ? rounds / 4 + 1 : rounds) / batch);
     const double va = a_run(a, img.data(), h, w, what), vb = b_run(b, img.data(), h, w, what);
     std::vector<double> ta, tb, ratio;
+    // one round: `batch` calls of old, of new, of old, each batch's median kept
+    auto median_of_batch = [&](auto run) {
+      std::vector<double> t(batch);
+      for (double& ti : t) {
+        const double t0 = now();
+        run();
+        ti = now() - t0;
+      }
+      std::sort(t.begin(), t.end());
+      return t[batch / 2];
+    };
     for (int i = 0; i < n; ++i) {
-      const double t0 = now(); a_run(a, img.data(), h, w, what);
-      const double t1 = now(); b_run(b, img.data(), h, w, what);
-      const double t2 = now(); a_run(a, img.data(), h, w, what);
-      const double t3 = now();
-      ta.push_back(0.5 * ((t1 - t0) + (t3 - t2)));
-      tb.push_back(t2 - t1);
+      const double a0 = median_of_batch([&] { a_run(a, img.data(), h, w, what); });
+      const double b0 = median_of_batch([&] { b_run(b, img.data(), h, w, what); });
+      const double a1 = median_of_batch([&] { a_run(a, img.data(), h, w, what); });
+      ta.push_back(0.5 * (a0 + a1));
+      tb.push_back(b0);
       ratio.push_back(tb.back() / ta.back());
     }
     std::sort(ta.begin(), ta.end()); std::sort(tb.begin(), tb.end()); std::sort(ratio.begin(), ratio.end());
@@ -141,11 +158,16 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--old", default="HEAD", help="git revision (default HEAD)")
     ap.add_argument("--new", default=None, help="git revision (default: the working tree)")
-    ap.add_argument("--rounds", type=int, default=1500)
+    ap.add_argument("--rounds", type=int, default=1500, help="calls of each version (default 1500)")
+    ap.add_argument("--batch", type=int, default=10,
+                    help="calls of one version in a row, their median kept (default 10; 1: every call follows "
+                         "one of the other version, whose data has left the cache)")
     ap.add_argument("--keep", type=Path, default=None, help="build in this (new or empty) folder and keep it")
     args = ap.parse_args(argv)
     if args.rounds < 10:
         ap.error("--rounds: at least 10")
+    if args.batch < 1:
+        ap.error("--batch: at least 1")
 
     camera = mivs.CameraIntrinsics.from_fovy(60.0, 320, 240)
     scene = PlanarScene(load_texture("camera"), 2.4, camera)
@@ -165,12 +187,13 @@ def main(argv=None):
         exe = build(work, {"a": work / "old", "b": work / "new"})
         ref.tofile(work / "ref.bin")
         img.tofile(work / "img.bin")
-        print(f"old: {args.old}   new: {args.new or 'working tree'}   rounds: {args.rounds} (old, new, old each)")
+        print(f"old: {args.old}   new: {args.new or 'working tree'}   calls: {args.rounds} of each "
+              f"(rounds of old, new, old in batches of {args.batch})")
         print("| work | old min ms | old median | new min | new median | new/old q25 | new/old median | new - old |")
         print("|---|---|---|---|---|---|---|---|")
         sys.stdout.flush()
         command = [str(exe), "240", "320", str(work / "ref.bin"), str(work / "img.bin"), str(args.rounds),
-                   repr(camera.px)]
+                   repr(camera.px), str(args.batch)]
         subprocess.run(command, check=True)
         if args.keep is not None:
             print("kept; the program: " + " ".join(command))

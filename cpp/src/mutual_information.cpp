@@ -164,11 +164,11 @@ class HistogramPass {
       _mm512_i32scatter_pd(grouped, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(place + c)),
                            load(values + c, bad), 8);
     }
-    out_of_range_ |= bad | mivs::out_of_range(values + c, count - c);
-    for (; c < count; ++c) {
-      const BinPosition a = bin_position(values[c] * scale_, hist_.n_bins);
-      grouped[place[c]] = a.first + a.t;
+    if (c < count) {  // the last vector masked
+      const auto k = static_cast<__mmask8>((1u << (count - c)) - 1);
+      _mm512_mask_i32scatter_pd(grouped, k, _mm256_maskz_loadu_epi32(k, place + c), load(values + c, bad, k), 8);
     }
+    out_of_range_ |= bad;
   }
 
   /// Bins of add_group: a lane counts bin a in its byte a.
@@ -284,8 +284,9 @@ class HistogramPass {
           top(_mm512_set1_pd(nb)),
           top_bits(_mm512_castpd_si512(_mm512_set1_pd(kMaxIntensity))),
           minus_zero(_mm512_castpd_si512(_mm512_set1_pd(-0.0))) {}
-    MIVS_ALWAYS_INLINE __m512d operator()(const Scalar* p, __mmask8& bad) const {
-      const __m512d raw = _mm512_loadu_pd(p);
+    /// The lanes of k only (the others load zero, in range).
+    MIVS_ALWAYS_INLINE __m512d operator()(const Scalar* p, __mmask8& bad, __mmask8 k = 0xff) const {
+      const __m512d raw = _mm512_maskz_loadu_pd(k, p);
       const __m512i bits = _mm512_castpd_si512(raw);
       bad |= _mm512_mask_cmpneq_epu64_mask(_mm512_cmpgt_epu64_mask(bits, top_bits), bits, minus_zero);
       return _mm512_min_pd(_mm512_max_pd(_mm512_mul_pd(raw, sc), _mm512_setzero_pd()), top);
@@ -361,12 +362,14 @@ class HistogramPass {
       }
       hits_[dom] += hits;
     }
-    if (kCount) {  // each lane's bytes apart: the sum of all could carry from one byte into the next
-      alignas(64) std::uint8_t lanes[64];
-      _mm512_store_si512(lanes, bytes);
-      for (int l = 0; l < 8; ++l) {
-        for (int a = 0; a < kMaxGroupBins; ++a) counts[a] += lanes[8 * l + a];
-      }
+    if (kCount) {  // byte a of the lanes summed as 16-bit integers: as bytes they could carry
+      const __m512i wide = _mm512_add_epi16(_mm512_cvtepu8_epi16(_mm512_castsi512_si256(bytes)),
+                                            _mm512_cvtepu8_epi16(_mm512_extracti64x4_epi64(bytes, 1)));
+      const __m256i half = _mm256_add_epi16(_mm512_castsi512_si256(wide), _mm512_extracti64x4_epi64(wide, 1));
+      const __m128i sum = _mm_add_epi16(_mm256_castsi256_si128(half), _mm256_extracti128_si256(half, 1));
+      static_assert(kMaxGroupBins == 8, "one 16-bit count per bin in sum");
+      auto* out = reinterpret_cast<__m256i*>(counts);
+      _mm256_storeu_si256(out, _mm256_add_epi32(_mm256_loadu_si256(out), _mm256_cvtepu16_epi32(sum)));
     }
     return queued;
   }
