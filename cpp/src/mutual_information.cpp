@@ -244,6 +244,7 @@ class HistogramPass {
       for (int fa = 0; fa < nb; ++fa) {
         for (int fb = 0; fb < nb; ++fb) {
           const Eigen::Map<const Eigen::Matrix<Scalar, 4, 4, Eigen::RowMajor>> m(&partial_[16 * (fa * nb + fb)]);
+          if ((m.array() == 0.0).all()) continue;  // no pixel in the pair (the moments are >= 0)
           hist_.block(fa, fb) += a * m * a.transpose();
         }
       }
@@ -535,6 +536,9 @@ class GroupedScores {
     table_ = align64(c_.data());
     for (int fb = 0; fb < nb_; ++fb) {
       for (int fa = 0; fa < nb_; ++fa) {
+        // A pixel of the pair puts at least 1/36 of its weight on bin (fa + 1, fb + 1) (the
+        // middle B-spline weights are >= 1/6): no mass there, no pixel to score.
+        if (h.joint[h.bin_index(fa + 1, fb + 1)] <= 0.0) continue;
         const JointHistogram::ConstBlock gb(&g[h.bin_index(fa, fb)], Eigen::OuterStride<>(h.stride));
         const Eigen::Matrix<Scalar, 3, 4> c = left * gb * right;
         for (int i = 0; i < 3; ++i) {
