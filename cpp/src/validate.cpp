@@ -36,6 +36,18 @@ void check_intensities(const ImageRef& image, const char* name) {
 
 void check_intensities_outside(const ImageRef& image, const PixelSet& pixels, const char* name) {
   std::uint64_t bad = 0;
+  if (image.outerStride() == image.cols()) {  // contiguous rows: each gap between runs is one range
+    const Scalar* data = image.data();
+    Eigen::Index next = 0;  // the first value not yet checked or covered
+    for (const PixelRun& run : pixels.runs()) {
+      const Eigen::Index start = run.row * image.cols() + run.col;
+      bad |= out_of_range(data + next, static_cast<int>(start - next));
+      next = start + run.count;
+    }
+    bad |= out_of_range(data + next, static_cast<int>(image.size() - next));
+    if (bad != 0) check_intensities(image, name);
+    return;
+  }
   Eigen::Index r = 0, c = 0;  // the first pixel not yet checked or covered
   auto gap_to = [&](Eigen::Index row, Eigen::Index col) {  // checks [(r, c), (row, col)) in row-major order
     for (; r < row; ++r, c = 0) {

@@ -376,6 +376,37 @@ TEST(Validation, BadInputsThrowNamingTheArgument) {
   EXPECT_THROW(mivs::PhotometricKernel(ref, std::nullopt, cam, 0.0, 1), std::invalid_argument);
 }
 
+TEST(Validation, BadPixelsOutsideThePixelSetAreFoundInStridedImagesToo) {
+  // check_intensities_outside takes contiguous images as one range per gap, the others row by row
+  const RowMatrixXd ref = textured(12, 14, 0.0);
+  const mivs::Intrinsics cam{12.0, 12.0, 6.5, 5.5};
+  const mivs::MIKernel k(ref, std::nullopt, cam, 1.0, 8, 2);
+  RowMatrixXd wide = RowMatrixXd::Constant(12, 20, 100.0);
+  wide.leftCols(14) = ref;
+  wide(4, 17) = std::nan("");  // outside the image the kernel sees: ignored
+  const Eigen::Ref<const RowMatrixXd> strided(wide.leftCols(14));
+  ASSERT_EQ(strided.outerStride(), 20);
+  EXPECT_NO_THROW(k.value(strided));
+  for (const auto& [r, c] : {std::pair<int, int>{0, 0}, {1, 13}, {5, 1}, {6, 12}, {11, 13}, {4, 5}}) {
+    for (const bool contiguous : {true, false}) {
+      RowMatrixXd bad_wide = wide;
+      bad_wide(r, c) = -1.0;
+      const RowMatrixXd bad = bad_wide.leftCols(14);
+      try {
+        if (contiguous) {
+          k.value(bad);
+        } else {
+          k.value(Eigen::Ref<const RowMatrixXd>(bad_wide.leftCols(14)));
+        }
+        FAIL() << "-1 at (" << r << ", " << c << ") accepted";
+      } catch (const std::invalid_argument& e) {
+        const std::string where = "at (" + std::to_string(r) + ", " + std::to_string(c) + ")";
+        EXPECT_NE(std::string(e.what()).find(where), std::string::npos) << e.what();
+      }
+    }
+  }
+}
+
 TEST(Photometric, NormalEquationsAreSymmetricAndZeroErrorGivesZeroRhs) {
   const RowMatrixXd ref = textured(30, 40, 0.5);
   const mivs::PhotometricKernel k(ref, std::nullopt, {35.0, 35.0, 19.5, 14.5}, 1.0, 1);
