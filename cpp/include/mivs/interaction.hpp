@@ -113,14 +113,11 @@ class JacobianSum {
       for (int j = 0; j < kSums; ++j) s[j] = _mm512_setzero_pd();
       const __m512d step = _mm512_set1_pd(kLanes), scale = _mm512_set1_pd(inv_px_), origin = _mm512_set1_pd(x0);
       __m512d column = _mm512_set_pd(7, 6, 5, 4, 3, 2, 1, 0);  // c + l, exact
-      // the last vector masked: its lanes past count load zeros and add nothing
-      for (; c < count; c += kLanes, column = _mm512_add_pd(column, step)) {
-        const auto k = static_cast<__mmask8>(count - c >= kLanes ? 0xff : (1u << (count - c)) - 1);
+      auto add = [&](__mmask8 k) MIVS_ALWAYS_INLINE {  // k: the lanes in the run (others load zero)
         const __m512d x = _mm512_fmadd_pd(column, scale, origin);
         const __m512d w =
             index != nullptr
-                ? _mm512_mask_i32gather_pd(_mm512_setzero_pd(), k,
-                                           _mm256_maskz_loadu_epi32(k, index + c), a, 8)
+                ? _mm512_mask_i32gather_pd(_mm512_setzero_pd(), k, _mm256_maskz_loadu_epi32(k, index + c), a, 8)
                 : _mm512_maskz_loadu_pd(k, a + c);
         const __m512d ac =
             _mm512_mul_pd(w, _mm512_sub_pd(_mm512_maskz_loadu_pd(k, p + c + 1), _mm512_maskz_loadu_pd(k, p + c - 1)));
@@ -138,7 +135,10 @@ class JacobianSum {
           s[6] = _mm512_fmadd_pd(bc, iz, s[6]);
           s[7] = _mm512_fmadd_pd(acx, iz, s[7]);
         }
-      }
+        column = _mm512_add_pd(column, step);
+      };
+      for (; c + kLanes <= count; c += kLanes) add(0xff);  // plain loads: the mask is a constant
+      if (c < count) add(static_cast<__mmask8>((1u << (count - c)) - 1));  // the last vector, masked
       for (int j = 0; j < kSums; ++j) _mm512_store_pd(m[j], s[j]);
       return;
     }
