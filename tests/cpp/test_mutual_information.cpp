@@ -232,6 +232,73 @@ TEST(MutualInformation, CameraKernelMatchesTheGenericChainRule) {
   }
 }
 
+// Rows of every length from 1 to 17 pixels: every size of the last, partial vector of a row
+// (masked in the scatter into the grouped order and in JacobianSum), and whole vectors only.
+TEST(MutualInformation, CameraKernelMatchesTheGenericChainRuleForEveryRowLength) {
+  const int border = 3;
+  for (int run = 1; run <= 17; ++run) {
+    const int cols = run + 2 * border, rows = 14;
+    const RowMatrixXd ref = textured(rows, cols, 0.2), img = textured(rows, cols, 0.35);
+    const mivs::Intrinsics cam{30.0, 31.0, (cols - 1) / 2.0 + 0.3, (rows - 1) / 2.0 - 0.2};
+    const PixelModel m = pixel_model(img, ref, cam, 0.9, border);
+    for (const int bins : {4, 8, 16}) {
+      const mivs::MIKernel k(ref, std::nullopt, cam, 0.9, bins, border);
+      EXPECT_NEAR(k.value(img), mivs::mi_derivatives(m.a, m.b, m.J, &m.K, bins, mivs::HessianKind::kNone).value,
+                  1e-12) << "run " << run << ", bins " << bins;
+      for (const auto kind : {mivs::HessianKind::kNone, mivs::HessianKind::kFull}) {
+        const mivs::MIDerivatives d = k.derivatives(img, kind);
+        const mivs::MIDerivatives e = mivs::mi_derivatives(m.a, m.b, m.J, &m.K, bins, kind);
+        EXPECT_NEAR(d.value, e.value, 1e-12 * e.value) << "run " << run << ", bins " << bins;
+        EXPECT_LT((d.gradient - e.gradient).norm(), 1e-11 * e.gradient.norm()) << "run " << run << ", bins " << bins;
+        if (kind == mivs::HessianKind::kFull) {
+          EXPECT_LT((d.hessian - e.hessian).norm(), 1e-11 * e.hessian.norm()) << "run " << run << ", bins " << bins;
+        }
+      }
+    }
+  }
+}
+
+// A mask that cuts the rows into runs of 1 to 12 pixels: the kernel's sums over the masked
+// pixel set equal the generic chain rule over the same pixels.
+TEST(MutualInformation, CameraKernelMatchesTheGenericChainRuleWithAMask) {
+  const int rows = 30, cols = 44, border = 3;
+  const RowMatrixXd ref = textured(rows, cols, 0.2), img = textured(rows, cols, 0.35);
+  const mivs::Intrinsics cam{40.0, 41.0, 21.7, 14.2};
+  mivs::RowMatrixXu8 mask = mivs::RowMatrixXu8::Ones(rows, cols);
+  for (int r = 0; r < rows; ++r) {
+    for (int c = (r * 5) % 13; c < cols; c += 13 + r % 5) mask(r, c) = 0;  // gaps at varying columns
+  }
+  const PixelModel full = pixel_model(img, ref, cam, 0.9, border);
+  std::vector<int> keep;
+  int k = 0;
+  for (int r = border; r < rows - border; ++r) {
+    for (int c = border; c < cols - border; ++c, ++k) {
+      if (mask(r, c) != 0) keep.push_back(k);
+    }
+  }
+  const auto n = static_cast<Eigen::Index>(keep.size());
+  Eigen::VectorXd a(n), b(n);
+  mivs::RowMatrixX6d J(n, 6);
+  RowMatrixXd K(n, 36);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    a[i] = full.a[keep[i]];
+    b[i] = full.b[keep[i]];
+    J.row(i) = full.J.row(keep[i]);
+    K.row(i) = full.K.row(keep[i]);
+  }
+  for (const int bins : {4, 8, 16}) {
+    const mivs::MIKernel kernel(ref, mask, cam, 0.9, bins, border);
+    ASSERT_EQ(kernel.pixel_count(), n);
+    for (const auto kind : {mivs::HessianKind::kNone, mivs::HessianKind::kFull}) {
+      const mivs::MIDerivatives d = kernel.derivatives(img, kind);
+      const mivs::MIDerivatives e = mivs::mi_derivatives(a, b, J, &K, bins, kind);
+      EXPECT_NEAR(d.value, e.value, 1e-12 * e.value) << "bins " << bins;
+      EXPECT_LT((d.gradient - e.gradient).norm(), 1e-11 * e.gradient.norm()) << "bins " << bins;
+      if (kind == mivs::HessianKind::kFull) EXPECT_LT((d.hessian - e.hessian).norm(), 1e-11 * e.hessian.norm());
+    }
+  }
+}
+
 // Intensities within 1e-7 to 1e-3 (in Ibar) of the bin edges, where the histogram pass's
 // power moments (HistogramPass::add_group) cancel most when formed into the Parzen
 // weights: MI and its derivatives still match the generic chain rule's all-positive sums
