@@ -180,50 +180,50 @@ class HistogramPass {
   /// The group of reference bin fb: `count` places of the grouped order, from their Ibar
   /// (x, as scatter() left it) and t* (ts).
   ///
-  /// In a group only fa varies, and mostly little (here 57 % of the pixels are in the bin
-  /// that was the most frequent of the previous chunk, 80 % in it or in the most frequent
-  /// of the others). Chunk by chunk, the pixels of the previous chunk's most frequent bin
-  /// have their moments summed in registers, 8 pixels per vector with no memory
-  /// traffic, and the others are compressed into a queue; the queue's most frequent bin
-  /// is summed the same way, and only the pixels left go to add_moments. The register
-  /// sums are power moments, sum t^i t*^j (fewer products than the Bernstein ones: 9
-  /// multiply-adds and 6 masked adds per vector against 16 and 8 more products), formed
-  /// into Bernstein moments per group. That conversion has signed terms
-  /// (bernstein3_from_power), so a bin is known to rounding relative to the mass of the
-  /// pixels near it rather than to its own (negative moments, rounding alone, are set to
-  /// zero): the all-positive sums of add() keep the relative precision of bins far
-  /// smaller than their neighbours (mi_chain, Hessians).
+  /// In a group only the current bin varies, and mostly little. Chunk by chunk, the pixels
+  /// in the two neighbouring bins that held the most of the previous chunk's (here 76 % of
+  /// the pixels) have their moments summed in registers, 8 pixels per vector with no
+  /// memory traffic (add_window), and the others are compressed into a queue; the two
+  /// neighbouring bins with the most of the queue are summed the same way (15 % more), and
+  /// only the pixels left (9 %) go to add_moments. Each window's sums are formed into the
+  /// 5 x 4 bins they touch once per group.
   void add_group(const Scalar* x, const Scalar* ts, int count, int fb) {
     const int nb = hist_.n_bins;
-    touched_ = 0;
-    int dom = fb;  // at first the reference's own bin
+    touched_windows_ = 0;
+    int win = std::min(fb, nb - 2);  // bins win and win + 1: at first the reference's own and the next
     for (int b0 = 0; b0 < count; b0 += kGroupChunk) {
       const int m = std::min(kGroupChunk, count - b0);
-      int count[kMaxGroupBins] = {};
-      const int queued = add_dominant<true>(x + b0, ts + b0, m, dom, queue_x_, queue_t_, count);
-      int second = 0;  // the queue's most frequent bin, the first of equals
-      for (int a = 1; a < nb; ++a) {
-        if (count[a] > count[second]) second = a;
-      }
+      int counts[kMaxGroupBins] = {}, upper = 0;  // the queue's pixels by bin; those of bin win + 1
+      const int queued = add_window<true>(x + b0, ts + b0, m, win, queue_x_, queue_t_, counts, upper);
       if (queued > 0) {
-        const int left = add_dominant<false>(queue_x_, queue_t_, queued, second, left_x_, left_t_, nullptr);
+        const int second = best_window(counts, nb);
+        int second_upper = 0;
+        const int left = add_window<false>(queue_x_, queue_t_, queued, second, left_x_, left_t_, nullptr, second_upper);
         for (int c0 = 0; c0 < left; c0 += kChunk) add_queue(left_x_ + c0, left_t_ + c0, std::min(kChunk, left - c0), fb);
       }
-      if (count[second] > m - queued) dom = second;  // the next chunk's bin: this one's most frequent
+      counts[win] = m - queued - upper;
+      counts[win + 1] = upper;
+      win = best_window(counts, nb);  // the next chunk's: the two neighbouring bins with the most of this one
     }
-    const Eigen::Matrix<Scalar, 4, 4>& p3 = bernstein3_from_power();
-    for (int a = 0; a < nb; ++a) {  // the register sums into the pairs' Bernstein moments
-      if ((touched_ >> a & 1u) == 0) continue;
-      const Scalar* cell = cells_ + a * 16 * kLanes;
-      Eigen::Matrix<Scalar, 4, 4, Eigen::RowMajor> power;  // sum t^i t*^j
-      for (int j = 0; j < 16; ++j) power(j / 4, j % 4) = j == 0 ? hits_[a] : sum_lanes(cell + j * kLanes);
-      // A Bernstein moment is a sum of non-negative products: below zero it is rounding
-      // alone (a tiny moment, e.g. sum (1 - t)^3 over pixels just below a bin edge, formed
-      // from moments of order one), and left there it could make a marginal negative
-      // under a positive bin, the MI's log of a negative ratio (NaN, seen for intensities
-      // within 1e-9 of a bin edge). Clamped, every bin and marginal stays >= 0.
-      Eigen::Map<Eigen::Matrix<Scalar, 4, 4, Eigen::RowMajor>>(partial_ + 16 * (a * nb + fb)) +=
-          (p3 * power * p3.transpose()).cwiseMax(0.0);
+    const Eigen::Matrix<Scalar, 5, 5>& wx = window_weights();
+    const Eigen::Matrix<Scalar, 4, 4> wr = parzen_from_bernstein3() * bernstein3_from_power();  // phi(t*) from powers
+    for (int b = 0; b + 1 < nb; ++b) {  // the window sums into bins b - 1 .. b + 3 (rows b .. b + 4)
+      if ((touched_windows_ >> b & 1u) == 0) continue;
+      const Scalar* cell = window_cells_ + b * kWindowSums * kLanes;
+      Eigen::Matrix<Scalar, 5, 4> sums;  // sum x'^i t*^j (i < 4), then sum (x' - 1)+^3 t*^j
+      for (int j = 0; j < kWindowSums; ++j) sums(j / 4, j % 4) = j == 0 ? window_hits_[b] : sum_lanes(cell + j * kLanes);
+      // A bin is a sum of non-negative terms: below zero it is rounding alone (the signed
+      // terms of the power forms cancel, e.g. for a bin that only pixels just below an edge
+      // touch), and left there it could make a marginal negative under a positive bin, the
+      // MI's log of a negative ratio (NaN, seen for intensities within 1e-9 of a bin edge).
+      // Clamped, every bin and marginal stays >= 0. A bin that no pixel touches can come out
+      // as a rounding-level positive value instead of zero (up to 1.3e-15 of the total seen,
+      // for constant, binary and ramp images): the cubic of bin b continued and the jump
+      // term cancel for the pixels of bin b + 1.
+      const Eigen::Matrix<Scalar, 5, 4> bins = (wx * sums * wr.transpose()).cwiseMax(0.0);
+      for (int i = 0; i < 5; ++i) {
+        for (int j = 0; j < 4; ++j) hist_.joint[hist_.bin_index(b + i, fb + j)] += bins(i, j);
+      }
     }
   }
 
@@ -314,37 +314,71 @@ class HistogramPass {
     _mm256_store_si256(reinterpret_cast<__m256i*>(pair_ + c), _mm256_add_epi32(_mm256_slli_epi32(fafb, 4), copy));
   }
 
-  /// Adds the moments of the pixels [0, m) of bin dom (x, ts as for add_group) to the
-  /// lanes of cells_[dom]; compresses the others' x and t* into qx, qt (whole vectors:
-  /// they hold m + 8 values) and returns their number, with (kCount) in counts[a] how
-  /// many of them are in bin a.
+  /// The weights of the bins b - 1 .. b + 3 of a pixel at x' = Ibar - b in [0, 2] from
+  /// (1, x', x'^2, x'^3, (x' - 1)+^3): on [0, 1) the cubics of parzen_weights(x'), and on
+  /// [1, 2] the same cubics continued plus J (x' - 1)^3, J = (1, -4, 6, -4, 1) / 6 the jumps
+  /// of the B-spline's third derivative / 6 (the spline is C2, so they are all that changes).
+  static const Eigen::Matrix<Scalar, 5, 5>& window_weights() {
+    static const Eigen::Matrix<Scalar, 5, 5> w = [] {
+      Eigen::Matrix<Scalar, 5, 5> m = Eigen::Matrix<Scalar, 5, 5>::Zero();
+      m.topLeftCorner<4, 4>() = parzen_from_bernstein3() * bernstein3_from_power();
+      m.col(4) << 1.0 / 6.0, -4.0 / 6.0, 1.0, -4.0 / 6.0, 1.0 / 6.0;
+      return m;
+    }();
+    return w;
+  }
+
+  /// The b maximising counts[b] + counts[b + 1], the first of equals.
+  static int best_window(const int* counts, int nb) {
+    int best = 0;
+    for (int b = 1; b + 1 < nb; ++b) {
+      if (counts[b] + counts[b + 1] > counts[best] + counts[best + 1]) best = b;
+    }
+    return best;
+  }
+
+  /// A pass of add_group over x, ts [0, m): the pixels in bins b or b + 1 (x' = x - b in
+  /// [0, 2), or [0, 2] when b + 1 is the top bin; x' is exact, as Ibar - first is) have
+  /// their 16 power moments sum x'^i t*^j and 4 of (x' - 1)+^3 t*^j summed in the lanes of
+  /// window_cells_[b] (window_weights() turns them into the 5 x 4 bins they touch): 9
+  /// multiply-adds, 7 masked adds and 6 products per vector. The others' x and t* are
+  /// compressed into qx, qt (whole vectors: they hold m + 8 values); returns their number,
+  /// with (kCount) counts[a] += how many of them are in bin a; upper = how many in b + 1.
   template <bool kCount>
-  int add_dominant(const Scalar* x, const Scalar* ts, int m, int dom, Scalar* qx, Scalar* qt,
-                   int* counts) {
-    const __m512i last = _mm512_set1_epi64(hist_.n_bins - 1), dv = _mm512_set1_epi64(dom);
-    const __m512i one64 = _mm512_set1_epi64(1);
-    const __m512d one = _mm512_set1_pd(1.0);
-    __m512d acc[16];
+  int add_window(const Scalar* x, const Scalar* ts, int m, int b, Scalar* qx, Scalar* qt, int* counts,
+                 int& upper) {
+    const int nb = hist_.n_bins;
+    const __m512d base = _mm512_set1_pd(b), zero = _mm512_setzero_pd(), one = _mm512_set1_pd(1.0);
+    const __m512d top = _mm512_set1_pd(b + 2 == nb ? std::nextafter(2.0, 3.0) : 2.0);
+    const __m512i last = _mm512_set1_epi64(nb - 1), one64 = _mm512_set1_epi64(1);
+    __m512d acc[kWindowSums];
     for (__m512d& a : acc) a = _mm512_setzero_pd();
     __m512i bytes = _mm512_setzero_si512();  // byte a of a lane: its queued pixels in bin a
-    int queued = 0, hits = 0;
+    int queued = 0, hits = 0, up = 0;
     auto add = [&](const __m512d v, const __m512d r, const __mmask8 valid) MIVS_ALWAYS_INLINE {
-      const __m512i fa = _mm512_min_epi64(_mm512_cvttpd_epi64(v), last);
-      const __mmask8 hit = _mm512_mask_cmpeq_epi64_mask(valid, fa, dv);
-      const __mmask8 miss = valid & static_cast<__mmask8>(~hit);
+      const __m512d t = _mm512_sub_pd(v, base);  // exact, as Ibar - first is
+      const __mmask8 in =
+          _mm512_mask_cmp_pd_mask(_mm512_mask_cmp_pd_mask(valid, t, zero, _CMP_GE_OQ), t, top, _CMP_LT_OQ);
+      const __mmask8 miss = valid & static_cast<__mmask8>(~in);
       _mm512_storeu_pd(qx + queued, _mm512_maskz_compress_pd(miss, v));
       _mm512_storeu_pd(qt + queued, _mm512_maskz_compress_pd(miss, r));
       queued += _mm_popcnt_u32(miss);
-      if (kCount) bytes = _mm512_mask_add_epi64(bytes, miss, bytes, _mm512_sllv_epi64(one64, _mm512_slli_epi64(fa, 3)));
-      hits += _mm_popcnt_u32(hit);
-      const __m512d t = _mm512_sub_pd(v, _mm512_cvtepi64_pd(fa));
+      hits += _mm_popcnt_u32(in);
+      up += _mm_popcnt_u32(_mm512_mask_cmp_pd_mask(in, t, one, _CMP_GE_OQ));
+      if (kCount) {
+        const __m512i fa = _mm512_min_epi64(_mm512_cvttpd_epi64(v), last);
+        bytes = _mm512_mask_add_epi64(bytes, miss, bytes, _mm512_sllv_epi64(one64, _mm512_slli_epi64(fa, 3)));
+      }
       const __m512d tp[4] = {one, t, _mm512_mul_pd(t, t), _mm512_mul_pd(_mm512_mul_pd(t, t), t)};
       const __m512d rp[4] = {one, r, _mm512_mul_pd(r, r), _mm512_mul_pd(_mm512_mul_pd(r, r), r)};
-      for (int j = 1; j < 4; ++j) acc[j] = _mm512_mask_add_pd(acc[j], hit, acc[j], rp[j]);
+      const __m512d u = _mm512_max_pd(_mm512_sub_pd(t, one), zero), u3 = _mm512_mul_pd(_mm512_mul_pd(u, u), u);
+      for (int j = 1; j < 4; ++j) acc[j] = _mm512_mask_add_pd(acc[j], in, acc[j], rp[j]);
       for (int i = 1; i < 4; ++i) {
-        acc[4 * i] = _mm512_mask_add_pd(acc[4 * i], hit, acc[4 * i], tp[i]);
-        for (int j = 1; j < 4; ++j) acc[4 * i + j] = _mm512_mask3_fmadd_pd(tp[i], rp[j], acc[4 * i + j], hit);
+        acc[4 * i] = _mm512_mask_add_pd(acc[4 * i], in, acc[4 * i], tp[i]);
+        for (int j = 1; j < 4; ++j) acc[4 * i + j] = _mm512_mask3_fmadd_pd(tp[i], rp[j], acc[4 * i + j], in);
       }
+      acc[16] = _mm512_mask_add_pd(acc[16], in, acc[16], u3);
+      for (int j = 1; j < 4; ++j) acc[16 + j] = _mm512_mask3_fmadd_pd(u3, rp[j], acc[16 + j], in);
     };
     int q = 0;
     for (; q + 8 <= m; q += 8) add(_mm512_loadu_pd(x + q), _mm512_loadu_pd(ts + q), 0xff);
@@ -352,26 +386,26 @@ class HistogramPass {
       const auto valid = static_cast<__mmask8>((1u << (m - q)) - 1);
       add(_mm512_maskz_loadu_pd(valid, x + q), _mm512_maskz_loadu_pd(valid, ts + q), valid);
     }
-    Scalar* cell = cells_ + dom * 16 * kLanes;
-    if ((touched_ >> dom & 1u) == 0) {
-      for (int j = 1; j < 16; ++j) _mm512_store_pd(cell + j * kLanes, acc[j]);
-      hits_[dom] = hits;
-      touched_ |= 1u << dom;
+    Scalar* cell = window_cells_ + b * kWindowSums * kLanes;
+    if ((touched_windows_ >> b & 1u) == 0) {
+      for (int j = 1; j < kWindowSums; ++j) _mm512_store_pd(cell + j * kLanes, acc[j]);
+      window_hits_[b] = hits;
+      touched_windows_ |= 1u << b;
     } else {
-      for (int j = 1; j < 16; ++j) {
+      for (int j = 1; j < kWindowSums; ++j) {
         _mm512_store_pd(cell + j * kLanes, _mm512_add_pd(acc[j], _mm512_load_pd(cell + j * kLanes)));
       }
-      hits_[dom] += hits;
+      window_hits_[b] += hits;
     }
     if (kCount) {  // byte a of the lanes summed as 16-bit integers: as bytes they could carry
       const __m512i wide = _mm512_add_epi16(_mm512_cvtepu8_epi16(_mm512_castsi512_si256(bytes)),
                                             _mm512_cvtepu8_epi16(_mm512_extracti64x4_epi64(bytes, 1)));
       const __m256i half = _mm256_add_epi16(_mm512_castsi512_si256(wide), _mm512_extracti64x4_epi64(wide, 1));
       const __m128i sum = _mm_add_epi16(_mm256_castsi256_si128(half), _mm256_extracti128_si256(half, 1));
-      static_assert(kMaxGroupBins == 8, "one 16-bit count per bin in sum");
       auto* out = reinterpret_cast<__m256i*>(counts);
       _mm256_storeu_si256(out, _mm256_add_epi32(_mm256_loadu_si256(out), _mm256_cvtepu16_epi32(sum)));
     }
+    upper = up;
     return queued;
   }
 
@@ -447,12 +481,13 @@ class HistogramPass {
   alignas(64) int pair_[kChunk];
   alignas(64) Scalar u0_[kChunk], u1_[kChunk], u2_[kChunk], u3_[kChunk], w_[4 * kChunk], ibar_[kChunk];
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
-  alignas(64) Scalar cells_[kMaxGroupBins * 16 * kLanes];  ///< add_group's register sums, lane by lane
   /// add_group's queues: the pixels not in the chunk's first bin, then not in the queue's
   alignas(64) Scalar queue_x_[kGroupChunk + 8], queue_t_[kGroupChunk + 8], left_x_[kGroupChunk + 8],
       left_t_[kGroupChunk + 8];
-  unsigned touched_ = 0;  ///< the bins of the group with sums in cells_
-  int hits_[kMaxGroupBins] = {};  ///< their pixel counts, the moments t^0 t*^0
+  static constexpr int kWindowSums = 20;  ///< add_window's sums: 16 power moments, 4 of the jump term
+  alignas(64) Scalar window_cells_[(kMaxGroupBins - 1) * kWindowSums * kLanes];  ///< add_window's, by window
+  unsigned touched_windows_ = 0;  ///< the windows of the group with sums in window_cells_
+  int window_hits_[kMaxGroupBins] = {};
 #endif
 };
 
