@@ -193,17 +193,15 @@ class HistogramPass {
     int win = std::min(fb, nb - 2);  // bins win and win + 1: at first the reference's own and the next
     for (int b0 = 0; b0 < count; b0 += kGroupChunk) {
       const int m = std::min(kGroupChunk, count - b0);
-      int counts[kMaxGroupBins] = {}, upper = 0;  // the queue's pixels by bin; those of bin win + 1
-      const int queued = add_window<true>(x + b0, ts + b0, m, win, queue_x_, queue_t_, counts, upper);
+      int counts[kMaxGroupBins] = {};  // the chunk's pixels by bin
+      const int queued = add_window<true>(x + b0, ts + b0, m, win, queue_x_, queue_t_, counts);
+      const int next = best_window(counts, nb);  // the next chunk's: the two neighbouring bins with the most
       if (queued > 0) {
-        const int second = best_window(counts, nb);
-        int second_upper = 0;
-        const int left = add_window<false>(queue_x_, queue_t_, queued, second, left_x_, left_t_, nullptr, second_upper);
+        counts[win] = counts[win + 1] = 0;  // the queue's
+        const int left = add_window<false>(queue_x_, queue_t_, queued, best_window(counts, nb), left_x_, left_t_, nullptr);
         for (int c0 = 0; c0 < left; c0 += kChunk) add_queue(left_x_ + c0, left_t_ + c0, std::min(kChunk, left - c0), fb);
       }
-      counts[win] = m - queued - upper;
-      counts[win + 1] = upper;
-      win = best_window(counts, nb);  // the next chunk's: the two neighbouring bins with the most of this one
+      win = next;
     }
     const Eigen::Matrix<Scalar, 5, 5>& wx = window_weights();
     const Eigen::Matrix<Scalar, 4, 4> wr = parzen_from_bernstein3() * bernstein3_from_power();  // phi(t*) from powers
@@ -343,18 +341,17 @@ class HistogramPass {
   /// window_cells_[b] (window_weights() turns them into the 5 x 4 bins they touch): 9
   /// multiply-adds, 7 masked adds and 6 products per vector. The others' x and t* are
   /// compressed into qx, qt (whole vectors: they hold m + 8 values); returns their number,
-  /// with (kCount) counts[a] += how many of them are in bin a; upper = how many in b + 1.
+  /// with (kCount) counts[a] += how many of the m pixels are in bin a.
   template <bool kCount>
-  int add_window(const Scalar* x, const Scalar* ts, int m, int b, Scalar* qx, Scalar* qt, int* counts,
-                 int& upper) {
+  int add_window(const Scalar* x, const Scalar* ts, int m, int b, Scalar* qx, Scalar* qt, int* counts) {
     const int nb = hist_.n_bins;
     const __m512d base = _mm512_set1_pd(b), zero = _mm512_setzero_pd(), one = _mm512_set1_pd(1.0);
     const __m512d top = _mm512_set1_pd(b + 2 == nb ? std::nextafter(2.0, 3.0) : 2.0);
     const __m512i last = _mm512_set1_epi64(nb - 1), one64 = _mm512_set1_epi64(1);
     __m512d acc[kWindowSums];
     for (__m512d& a : acc) a = _mm512_setzero_pd();
-    __m512i bytes = _mm512_setzero_si512();  // byte a of a lane: its queued pixels in bin a
-    int queued = 0, hits = 0, up = 0;
+    __m512i bytes = _mm512_setzero_si512();  // byte a of a lane: its pixels in bin a
+    int queued = 0;
     auto add = [&](const __m512d v, const __m512d r, const __mmask8 valid) MIVS_ALWAYS_INLINE {
       const __m512d t = _mm512_sub_pd(v, base);  // exact, as Ibar - first is
       const __mmask8 in =
@@ -363,11 +360,9 @@ class HistogramPass {
       _mm512_storeu_pd(qx + queued, _mm512_maskz_compress_pd(miss, v));
       _mm512_storeu_pd(qt + queued, _mm512_maskz_compress_pd(miss, r));
       queued += _mm_popcnt_u32(miss);
-      hits += _mm_popcnt_u32(in);
-      up += _mm_popcnt_u32(_mm512_mask_cmp_pd_mask(in, t, one, _CMP_GE_OQ));
       if (kCount) {
         const __m512i fa = _mm512_min_epi64(_mm512_cvttpd_epi64(v), last);
-        bytes = _mm512_mask_add_epi64(bytes, miss, bytes, _mm512_sllv_epi64(one64, _mm512_slli_epi64(fa, 3)));
+        bytes = _mm512_mask_add_epi64(bytes, valid, bytes, _mm512_sllv_epi64(one64, _mm512_slli_epi64(fa, 3)));
       }
       const __m512d tp[4] = {one, t, _mm512_mul_pd(t, t), _mm512_mul_pd(_mm512_mul_pd(t, t), t)};
       const __m512d rp[4] = {one, r, _mm512_mul_pd(r, r), _mm512_mul_pd(_mm512_mul_pd(r, r), r)};
@@ -389,13 +384,13 @@ class HistogramPass {
     Scalar* cell = window_cells_ + b * kWindowSums * kLanes;
     if ((touched_windows_ >> b & 1u) == 0) {
       for (int j = 1; j < kWindowSums; ++j) _mm512_store_pd(cell + j * kLanes, acc[j]);
-      window_hits_[b] = hits;
+      window_hits_[b] = m - queued;
       touched_windows_ |= 1u << b;
     } else {
       for (int j = 1; j < kWindowSums; ++j) {
         _mm512_store_pd(cell + j * kLanes, _mm512_add_pd(acc[j], _mm512_load_pd(cell + j * kLanes)));
       }
-      window_hits_[b] += hits;
+      window_hits_[b] += m - queued;
     }
     if (kCount) {  // byte a of the lanes summed as 16-bit integers: as bytes they could carry
       const __m512i wide = _mm512_add_epi16(_mm512_cvtepu8_epi16(_mm512_castsi512_si256(bytes)),
@@ -405,7 +400,6 @@ class HistogramPass {
       auto* out = reinterpret_cast<__m256i*>(counts);
       _mm256_storeu_si256(out, _mm256_add_epi32(_mm256_loadu_si256(out), _mm256_cvtepu16_epi32(sum)));
     }
-    upper = up;
     return queued;
   }
 
