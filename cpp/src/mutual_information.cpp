@@ -947,8 +947,9 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   // The Hessians keep the all-positive sums of the pixel-order pass: their first-order terms
   // divide by p_ij, which the grouped pass's power moments know only to ~1e-18 absolute (for
   // intensities within 1e-7 to 1e-3 of the bin edges, 1.6e-10 relative error in the full
-  // Hessian against 3e-15; the value stayed within 3e-16 there and the gradient within 4e-14,
-  // tests/cpp: CameraKernelMatchesTheGenericChainRuleNearBinEdges).
+  // Hessian with one-bin passes, against 3e-15; with the two-bin windows the value stays
+  // within 3e-15 there and the gradient within 3.2e-13, tests/cpp:
+  // CameraKernelMatchesTheGenericChainRuleNearBinEdges, to 1e-12 and 1e-11).
   const bool by_groups = !with_hessian && histogram_by_groups(bins, n_bins);
   Scalar* ibar = grouped || by_groups ? scratch(static_cast<std::size_t>(n) + 8) : nullptr;  // then the scores
   const JointHistogram h = joint_histogram(src, bins, n_bins, ibar);
