@@ -475,13 +475,13 @@ class HistogramPass {
   alignas(64) int pair_[kChunk];
   alignas(64) Scalar u0_[kChunk], u1_[kChunk], u2_[kChunk], u3_[kChunk], w_[4 * kChunk], ibar_[kChunk];
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
-  /// add_group's queues: the pixels not in the chunk's first bin, then not in the queue's
+  /// add_group's queues: the pixels not in the chunk's first window, then not in the queue's
   alignas(64) Scalar queue_x_[kGroupChunk + 8], queue_t_[kGroupChunk + 8], left_x_[kGroupChunk + 8],
       left_t_[kGroupChunk + 8];
   static constexpr int kWindowSums = 20;  ///< add_window's sums: 16 power moments, 4 of the jump term
   alignas(64) Scalar window_cells_[(kMaxGroupBins - 1) * kWindowSums * kLanes];  ///< add_window's, by window
   unsigned touched_windows_ = 0;  ///< the windows of the group with sums in window_cells_
-  int window_hits_[kMaxGroupBins] = {};
+  int window_hits_[kMaxGroupBins] = {};  ///< their pixel counts, the moments x'^0 t*^0
 #endif
 };
 
@@ -951,7 +951,7 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   // within 3e-15 there and the gradient within 3.2e-13, tests/cpp:
   // CameraKernelMatchesTheGenericChainRuleNearBinEdges, to 1e-12 and 1e-11).
   const bool by_groups = !with_hessian && histogram_by_groups(bins, n_bins);
-  Scalar* ibar = grouped || by_groups ? scratch(static_cast<std::size_t>(n) + 8) : nullptr;  // then the scores
+  Scalar* ibar = grouped || by_groups ? scratch(static_cast<std::size_t>(n)) : nullptr;  // then the scores
   const JointHistogram h = joint_histogram(src, bins, n_bins, ibar);
   out.value = mutual_information(h);
   if (!with_gradient) return out;

@@ -60,9 +60,7 @@ PhotometricTerms PhotometricKernel::compute_terms(const ImageRef& image, const I
   const Scalar inv_px = 1.0 / camera_.px, inv_py = 1.0 / camera_.py;
   const Scalar* g = interaction_image.data();
   const Eigen::Index stride = interaction_image.outerStride();
-  // Plain scalar accumulators: Eigen temporaries here cost store-forwarding stalls.
-  Scalar rhs[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-  JacobianSum rhs_sum(camera_, inv_z);
+  JacobianSum rhs_sum(camera_, inv_z);  // L_I^T e
   std::vector<Scalar> e;
   Scalar cost_lanes[kLanes] = {};  // partial sums of the cost (sum_lanes)
   for (const PixelRun& run : pixels_.runs()) {
@@ -94,6 +92,7 @@ PhotometricTerms PhotometricKernel::compute_terms(const ImageRef& image, const I
     }
   }
   t.cost = sum_lanes(cost_lanes);
+  Scalar rhs[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
   rhs_sum.finish(rhs);
   for (int a = 0; a < 6; ++a) t.rhs[a] = rhs[a];
   if (with_normal) t.normal.triangularView<Eigen::StrictlyLower>() = t.normal.transpose();

@@ -294,7 +294,9 @@ TEST(MutualInformation, CameraKernelMatchesTheGenericChainRuleWithAMask) {
       const mivs::MIDerivatives e = mivs::mi_derivatives(a, b, J, &K, bins, kind);
       EXPECT_NEAR(d.value, e.value, 1e-12 * e.value) << "bins " << bins;
       EXPECT_LT((d.gradient - e.gradient).norm(), 1e-11 * e.gradient.norm()) << "bins " << bins;
-      if (kind == mivs::HessianKind::kFull) EXPECT_LT((d.hessian - e.hessian).norm(), 1e-11 * e.hessian.norm());
+      if (kind == mivs::HessianKind::kFull) {
+        EXPECT_LT((d.hessian - e.hessian).norm(), 1e-11 * e.hessian.norm()) << "bins " << bins;
+      }
     }
   }
 }

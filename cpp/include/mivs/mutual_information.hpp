@@ -97,8 +97,8 @@ MIDerivatives mi_derivatives(const Eigen::Ref<const Eigen::VectorXd>& image,
 /// The images given here are used as they are: the Gaussian prefilter of
 /// Sec. III-B-2 is applied by the caller (python/mivs/mi.py). Immutable after
 /// construction; every method is const and thread-safe. The value, the histogram
-/// and the gradient-only derivatives keep a per-thread scratch buffer (up to 16
-/// bytes per pixel of the largest kernel used on that thread) from call to call.
+/// and the gradient-only derivatives keep a per-thread scratch buffer (8 bytes per
+/// pixel of the largest kernel used on that thread) from call to call.
 class MIKernel {
  public:
   /// reference: (H, W) in [0, 255]; mask: optional (H, W), non-zero = use;
