@@ -30,7 +30,9 @@ def main(argv=None):
     ap.add_argument("--tasks", nargs="+", default=list(TASKS))
     ap.add_argument("--texture", default="coffee")
     ap.add_argument("--max-iter", type=int, default=1500)
-    ap.add_argument("--debias", action="store_true")
+    ap.add_argument("--debias", action=argparse.BooleanOptionalAction, default=None,
+                    help="regulate L_MI - L_MI(I*) (default: the law's: on for mi, off with --as-printed)")
+    ap.add_argument("--as-printed", action="store_true", help="the laws as printed (see docs/math.md)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     print("| task | paper | method | converged | start (m, deg, visible) | final (mm, deg) | iterations "
@@ -41,7 +43,8 @@ def main(argv=None):
         scene, perturb, paper = TASKS[name]
         for method in args.methods:
             cfg = TaskConfig(method=method, texture=args.texture, start=PAPER_TASKS[name], scene=scene,
-                             perturb=perturb, max_iter=args.max_iter, debias=args.debias)
+                             perturb=perturb, max_iter=args.max_iter, debias=args.debias,
+                             as_printed=args.as_printed)
             out = run_task(cfg)
             s = out.summary
             rows.append({"task": name, **s})

@@ -15,12 +15,13 @@ void bind_photometric(py::module_& m) {
       m, "PhotometricKernel",
       "SSD cost and the Gauss-Newton terms L_I^T e, L_I^T L_I of photometric servoing [CM11].")
       .def(py::init([](const ImageRef& reference, std::optional<mivs::RowMatrixXu8> mask,
-                       double px, double py, double u0, double v0, double depth) {
+                       double px, double py, double u0, double v0, double depth, int border) {
              return mivs::PhotometricKernel(reference, mask, mivs::Intrinsics{px, py, u0, v0},
-                                            depth, mivs::kBorder);
+                                            depth, border);
            }),
            py::arg("reference"), py::arg("mask") = py::none(), py::kw_only(), py::arg("px"),
-           py::arg("py"), py::arg("u0"), py::arg("v0"), py::arg("depth"))
+           py::arg("py"), py::arg("u0"), py::arg("v0"), py::arg("depth"), py::arg("border") = mivs::kBorder,
+           "border: pixels this close to the image edge are left out (at least kBorder = 1).")
       .def(
           "cost",
           [](const mivs::PhotometricKernel& k, const ImageRef& image) {

@@ -53,6 +53,7 @@ class PhotometricKernel:
         u0: float,
         v0: float,
         depth: float,
+        border: int = 1,
     ) -> None: ...
     def cost(self, image: npt.ArrayLike) -> float: ...
     def terms(

@@ -170,14 +170,18 @@ class HybridServo:
     an initialiser: when it finds too few matches (at the start, or once the view has moved
     away) the law goes on with MI from where the camera is instead of stopping the task;
     ``tilts`` and ``contrast`` go to SiftServo (``mi-hybrid`` uses SIMULATED_TILTS and
-    SIMULATED_CONTRAST).
+    SIMULATED_CONTRAST). The MI stage is ``mi``, an MI law for this reference (one with
+    ``velocity``, ``mutual_information`` and ``reference_mutual_information``), or by
+    default ``MIServo(reference, camera, depth, gain, **mi_options)``.
     """
 
     def __init__(self, reference, camera: CameraIntrinsics, depth: float = 1.0, gain: float = 1.0,
                  switch_px: float = 2.0, fallback: bool = False, tilts=(), contrast: float = 0.04,
-                 **mi_options) -> None:
+                 mi=None, **mi_options) -> None:
         self.sift = SiftServo(reference, camera, depth=depth, gain=gain, tilts=tilts, contrast=contrast)
-        self.mi = MIServo(reference, camera, depth=depth, gain=gain, **mi_options)
+        if mi is not None and mi_options:
+            raise ValueError(f"mi: options {sorted(mi_options)} are for the default MI stage, not for a given law")
+        self.mi = mi if mi is not None else MIServo(reference, camera, depth=depth, gain=gain, **mi_options)
         self.switch_px = as_positive(switch_px, "switch_px")
         self.fallback = bool(fallback)
         self.iteration = 0

@@ -59,9 +59,9 @@ def _add_task_arguments(p: argparse.ArgumentParser, *, demo: bool) -> None:
 
     if not demo:
         p.add_argument("--method", choices=METHODS, default="mi",
-                       help="mi (the paper's eq. 21), ssd, sift, hybrid; ours: mi-c2f (coarse-to-fine), "
-                            "mi-depth (per-pixel depth at the desired pose), mi-adapt (adaptive gain), "
-                            "mi-c2f-adapt, mi-hybrid (SIFT with simulated oblique views, then MI)")
+                       help="mi (eq. 21 of the paper, with the choices of mivs; --as-printed: as printed), ssd, "
+                            "sift, hybrid; ours: mi-depth (per-pixel depth at the desired pose), mi-adapt "
+                            "(adaptive gain), mi-hybrid (SIFT with simulated oblique views, then MI)")
         p.add_argument("--texture", default="coffee",
                        help="image file, or a shipped texture: camera, coffee, astronaut (default coffee)")
         p.add_argument("--start", default=None,
@@ -72,12 +72,24 @@ def _add_task_arguments(p: argparse.ArgumentParser, *, demo: bool) -> None:
                        help="desired view turned about its x axis (deg): the plane seen obliquely")
         p.add_argument("--perturb", choices=PERTURBATIONS, default="none")
         p.add_argument("--gain", type=float, default=20.0, help="lambda (1/s), default 20")
-        p.add_argument("--debias", action="store_true", help="regulate L_MI - L_MI(I*) (see README)")
+        _add_law_arguments(p)
         p.add_argument("--seed", type=int, default=0)
     p.add_argument("--renderer", choices=RENDERERS, default="mujoco")
     p.add_argument("--max-iter", type=int, default=1500)
     p.add_argument("--out", default="mivs-demo" if demo else "mivs-out")
     p.add_argument("--video", action="store_true", help="write video.mp4 of the camera view and error image")
+
+
+def _add_law_arguments(p: argparse.ArgumentParser) -> None:
+    from .tasks import BACKGROUNDS
+
+    p.add_argument("--as-printed", action="store_true",
+                   help="the laws as printed: MI with one 5x5 prefilter, undamped H*, L_MI regulated to 0, "
+                        "intensities on [0, 255]; SSD as [CM11] (see docs/math.md)")
+    p.add_argument("--debias", action=argparse.BooleanOptionalAction, default=None,
+                   help="regulate L_MI - L_MI(I*) at the finest level (default: on, off with --as-printed)")
+    p.add_argument("--background", choices=BACKGROUNDS, default="mean",
+                   help="what the camera sees beyond the texture (default: its mean grey)")
 
 
 def _run(args, cfg) -> int:
@@ -129,10 +141,12 @@ def _add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--start", default=None, help="'tx ty tz rx ry rz' (m, deg); default: the nominal task")
     p.add_argument("--renderer", choices=RENDERERS, default="mujoco")
     p.add_argument("--max-iter", type=int, default=600)
+    _add_law_arguments(p)
     p.add_argument("--out", default="mivs-compare")
 
 
 def _add_sweep_arguments(p: argparse.ArgumentParser) -> None:
+    from .sweep import PROTOCOLS
     from .tasks import METHODS, RENDERERS
 
     p.add_argument("--grid", type=int, default=5, help="points per axis (the paper: 21)")
@@ -140,13 +154,19 @@ def _add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", choices=METHODS, default="mi")
     p.add_argument("--renderer", choices=RENDERERS, default="planar")
     p.add_argument("--texture", default="coffee")
-    p.add_argument("--max-iter", type=int, default=2000)
-    p.add_argument("--stall", type=int, default=300, metavar="N",
-                   help="stop a task whose error falls by < 1 %% in N iterations (0: never)")
-    p.add_argument("--size", default="320x240", help="image size WxH (the paper: 320x240)")
+    p.add_argument("--protocol", choices=tuple(PROTOCOLS), default="paper",
+                   help="paper: 320x240, up to 5000 iterations, no stall rule; fast: 160x120, 2000, stall 100")
+    p.add_argument("--sample", type=int, default=None, metavar="N",
+                   help="run N starts per rz0 drawn at random from the grid (the same for every method)")
+    p.add_argument("--seed", type=int, default=0, help="seed of --sample")
+    p.add_argument("--max-iter", type=int, default=None, help="default: the protocol's")
+    p.add_argument("--stall", type=int, default=None, metavar="N",
+                   help="stop a task whose error falls by < 1 %% in N iterations (0: never; default: the protocol's)")
+    p.add_argument("--size", default=None, help="image size WxH (default: the protocol's)")
     p.add_argument("--tilt", type=float, default=0.0,
                    help="desired view turned about its x axis (deg); the starts look at what it sees")
     p.add_argument("--scene", choices=("plane", "drape"), default="plane", help="drape: MuJoCo renderer only")
+    _add_law_arguments(p)
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
@@ -167,28 +187,33 @@ def _sweep(args) -> int:
         return _fail(f"grid: expected 1 to 101 points per axis, got {args.grid}")
     if args.workers < 1:
         return _fail(f"workers: expected >= 1, got {args.workers}")
-    if args.max_iter < 1:
+    if args.max_iter is not None and args.max_iter < 1:
         return _fail(f"max_iter: expected a positive integer, got {args.max_iter}")
-    if args.stall < 0:
+    if args.stall is not None and args.stall < 0:
         return _fail(f"stall: expected >= 0 iterations, got {args.stall}")
-    try:
-        size = tuple(int(v) for v in args.size.lower().split("x"))
-    except ValueError:
-        size = ()
-    if len(size) != 2 or min(size) < 8:
-        return _fail(f"size: expected WxH with W, H >= 8, e.g. 320x240, got {args.size!r}")
+    if args.sample is not None and args.sample < 1:
+        return _fail(f"sample: expected a positive number of starts, got {args.sample}")
+    size = None
+    if args.size is not None:
+        try:
+            size = tuple(int(v) for v in args.size.lower().split("x"))
+        except ValueError:
+            size = ()
+        if len(size) != 2 or min(size) < 8:
+            return _fail(f"size: expected WxH with W, H >= 8, e.g. 320x240, got {args.size!r}")
     from .tasks import TaskConfig, check_task
 
     out_dir = _out_dir(args.out)
     cfg = SweepConfig(grid=args.grid, rz=rz, method=args.method, renderer=args.renderer,
-                      texture=args.texture, max_iter=args.max_iter, stall_window=args.stall, tilt=args.tilt,
-                      scene=args.scene,
-                      extra={"size": size} if size != (320, 240) else {})
-    check_task(TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, max_iter=cfg.max_iter,
-                          tilt=cfg.tilt, scene=cfg.scene))
+                      texture=args.texture, protocol=args.protocol, max_iter=args.max_iter, stall_window=args.stall,
+                      size=size, sample=args.sample, seed=args.seed, tilt=args.tilt, scene=args.scene,
+                      debias=args.debias, as_printed=args.as_printed, extra={"background": args.background})
+    check_task(TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture,
+                          max_iter=cfg.resolved("max_iter"), tilt=cfg.tilt, scene=cfg.scene,
+                          size=tuple(cfg.resolved("size")), as_printed=cfg.as_printed))
     total = len(grid_tasks(cfg))
-    sys.stderr.write(f"mivs: sweep of {total} tasks ({args.method}, {args.renderer}, {args.workers} workers, "
-                     f"{args.backend}) into {out_dir}/\n")
+    sys.stderr.write(f"mivs: sweep of {total} tasks ({args.method}, {args.protocol} protocol, {args.renderer}, "
+                     f"{args.workers} workers, {args.backend}) into {out_dir}/\n")
     tty = sys.stderr.isatty()
 
     def progress(done, n):
@@ -298,7 +323,8 @@ def _compare(args) -> int:
     from .tasks import METHODS, PAPER_TASKS, TaskConfig, check_task, comparison_table, run_comparison, write_comparison
 
     cfg = TaskConfig(texture=args.texture, perturb=args.perturb, renderer=args.renderer,
-                     start=args.start if args.start is not None else PAPER_TASKS["nominal"], max_iter=args.max_iter)
+                     start=args.start if args.start is not None else PAPER_TASKS["nominal"], max_iter=args.max_iter,
+                     as_printed=args.as_printed, debias=args.debias, background=args.background)
     check_task(cfg)
     out_dir = _out_dir(args.out)
     sys.stderr.write(f"mivs: comparing {', '.join(METHODS)} ({cfg.renderer}, perturbation {cfg.perturb})\n")
@@ -359,7 +385,7 @@ def _task(args) -> int:
                          start=args.start if args.start is not None else PAPER_TASKS["nominal"],
                          scene=args.scene, perturb=args.perturb, renderer=args.renderer,
                          max_iter=args.max_iter, gain=args.gain, debias=args.debias, seed=args.seed,
-                         tilt=args.tilt)
+                         tilt=args.tilt, as_printed=args.as_printed, background=args.background)
     check_task(cfg)
     return _run(args, cfg)
 

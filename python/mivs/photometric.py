@@ -17,7 +17,9 @@ class PhotometricServo:
 
     v = -gain (H + mu diag(H))^-1 L_I^T (I - I*), H = L_I^T L_I, with
     L_I = -nabla I L_x (constant depth). The 6x6 normal equations are solved;
-    no N x 6 pseudo-inverse is formed.
+    no N x 6 pseudo-inverse is formed. ``mu_final`` and ``border`` are the
+    choices of ViSP's photometric servoing example (``mu`` 0.01 for 90
+    iterations, then 1e-4; a 10-pixel border left out).
 
     Parameters
     ----------
@@ -34,9 +36,16 @@ class PhotometricServo:
         Build L_I (and H) from the reference's gradients, once, or from the
         current image's at every call.
     prefilter : bool
-        Apply the MI prefilter to both images (off in [CM11]).
+        Apply the MI prefilter to both images (off in [CM11]); it smooths the
+        image gradients as ViSP's 7-tap derivative filter does.
     mask : array_like of bool, optional
         Pixels to use.
+    border : int
+        Pixels this close to the image edge are left out (at least 1, for the
+        central differences).
+    mu_final, mu_switch : float or None, int
+        After ``mu_switch`` calls of ``velocity`` the damping becomes
+        ``mu_final`` (None: ``mu`` throughout).
     """
 
     INTERACTIONS = ("desired", "current")
@@ -52,6 +61,9 @@ class PhotometricServo:
         *,
         prefilter: bool = False,
         mask=None,
+        border: int = 1,
+        mu_final: float | None = None,
+        mu_switch: int = 90,
     ) -> None:
         ref = as_image(reference, "reference")
         if min(ref.shape) < 3:
@@ -59,17 +71,23 @@ class PhotometricServo:
         self.camera = as_camera(camera)
         self.depth = as_depth(depth)
         self.gain = as_positive(gain, "gain")
-        mu = float(mu)
-        if not np.isfinite(mu) or mu < 0:
-            raise ValueError(f"mu: expected a finite value >= 0, got {mu}")
-        self.mu = mu
+        self.mu = _as_mu(mu, "mu")
+        self.mu_final = None if mu_final is None else _as_mu(mu_final, "mu_final")
+        if isinstance(mu_switch, bool) or int(mu_switch) != mu_switch or mu_switch < 0:
+            raise ValueError(f"mu_switch: expected an integer >= 0, got {mu_switch!r}")
+        self.mu_switch = int(mu_switch)
+        if isinstance(border, bool) or int(border) != border or not 1 <= 2 * border < min(ref.shape):
+            raise ValueError(f"border: expected an integer >= 1 that leaves pixels inside the {ref.shape[0]}x"
+                             f"{ref.shape[1]} reference, got {border!r}")
+        self.border = int(border)
+        self.calls = 0
         self.interaction = as_choice(interaction, "interaction", self.INTERACTIONS)
         self.prefilter = bool(prefilter)
         self.reference = _prefilter(ref) if self.prefilter else ref
         c = self.camera
         self._kernel = _core.PhotometricKernel(
             self.reference, as_mask(mask, ref.shape), px=c.px, py=c.py, u0=c.u0, v0=c.v0,
-            depth=self.depth,
+            depth=self.depth, border=self.border,
         )
         _, _, h_star = self._kernel.terms(self.reference, with_normal=True)
         eig = np.linalg.eigvalsh(h_star)
@@ -89,7 +107,9 @@ class PhotometricServo:
             h = self._h_star
         else:
             _, rhs, h = self._kernel.terms(img, img, with_normal=True)
-        a = h + self.mu * np.diag(np.diag(h))
+        self.calls += 1
+        mu = self.mu if self.mu_final is None or self.calls <= self.mu_switch else self.mu_final
+        a = h + mu * np.diag(np.diag(h))
         try:
             v = -self.gain * np.linalg.solve(a, rhs)
         except np.linalg.LinAlgError:
@@ -98,9 +118,21 @@ class PhotometricServo:
             raise np.linalg.LinAlgError("image: the photometric normal equations are singular at this image")
         return v
 
+    def __repr__(self) -> str:
+        return (f"PhotometricServo(shape={self.reference.shape}, depth={self.depth}, gain={self.gain}, mu={self.mu}, "
+                f"mu_final={self.mu_final}, interaction={self.interaction!r}, prefilter={self.prefilter}, "
+                f"border={self.border})")
+
     def _prepare(self, image) -> np.ndarray:
         # Unfiltered, the kernel checks the intensities of exactly this array (naming it
         # "image"), so the check is not made twice.
         img = as_image(image, "image", check=self.prefilter)
         same_shape(img, self.reference)
         return _prefilter(img) if self.prefilter else img
+
+
+def _as_mu(value, name: str) -> float:
+    out = float(value)
+    if not np.isfinite(out) or out < 0:
+        raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
+    return out

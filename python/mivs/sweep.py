@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .tasks import METHODS, TaskConfig, desired_pose, look_at_start, run_task, view_centre
+from .tasks import METHODS, TaskConfig, check_task, desired_pose, look_at_start, run_task, view_centre
 
 __all__ = ["PAPER_TABLE_I", "SweepConfig", "grid_tasks", "load_results", "run_sweep", "table_i"]
 
@@ -37,6 +37,17 @@ STRICT = (1e-3, 0.1)
 LOOSE = (1e-2, 1.0)
 
 
+#: The sweep protocols: image size, iteration budget and stall window (0: none).
+#: "paper" is the faithful one (the paper's image size; a task ends at rest, diverged,
+#: out of the workspace, on MI collapse or after 5000 iterations); "fast" is a quick
+#: screen whose stall rule (< 1 % progress in 100 iterations) cuts runs that would
+#: converge after a long plateau.
+PROTOCOLS = {
+    "paper": {"size": (320, 240), "max_iter": 5000, "stall_window": 0},
+    "fast": {"size": (160, 120), "max_iter": 2000, "stall_window": 100},
+}
+
+
 @dataclass
 class SweepConfig:
     grid: int = 5  # points per axis (the paper: 21)
@@ -44,18 +55,42 @@ class SweepConfig:
     method: str = "mi"
     renderer: str = "planar"
     texture: str = "coffee"
-    max_iter: int = 2000
-    stall_window: int = 300  # a task stops when 300 iterations cut its error by < 1 % (servo.StopRule)
+    protocol: str = "paper"
+    max_iter: int | None = None  # None: the protocol's
+    stall_window: int | None = None  # None: the protocol's; > 0 stops a task whose error falls by < 1 % in it
+    size: tuple | None = None  # (width, height); None: the protocol's
+    sample: int | None = None  # this many starts per rz0, drawn at random from the grid (seeded)
+    seed: int = 0
     extent_xy: float = 2.0
     extent_z: float = 1.0
-    debias: bool = False
+    debias: bool | None = None
+    as_printed: bool = False
     tilt: float = 0.0  # desired view turned about its x axis (deg); the starts look at what it sees
     scene: str = "plane"  # or "drape" (MuJoCo renderer)
     extra: dict = field(default_factory=dict)  # further TaskConfig fields
 
+    def resolved(self, name: str):
+        """A protocol setting (size, max_iter, stall_window): the explicit value, else the protocol's."""
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(f"protocol: expected one of {', '.join(PROTOCOLS)}, got {self.protocol!r}")
+        value = getattr(self, name)
+        return PROTOCOLS[self.protocol][name] if value is None else value
+
+
+def sample_indices(n: int, sample: int | None, seed: int) -> list[int]:
+    """The grid indices a sweep runs at each rz0: all n, or ``sample`` of them drawn
+    without replacement by numpy's default_rng(seed), sorted (the same for every method)."""
+    if sample is None:
+        return list(range(n))
+    if isinstance(sample, bool) or int(sample) != sample or sample < 1:
+        raise ValueError(f"sample: expected a positive number of starts, got {sample!r}")
+    pick = np.random.default_rng(int(seed)).choice(n, size=min(int(sample), n), replace=False)
+    return sorted(int(i) for i in pick)
+
 
 def grid_tasks(cfg: SweepConfig) -> list[dict]:
-    """Every task of the sweep: id, grid offsets (m), rz0 (deg), start offset."""
+    """Every task of the sweep: id, grid offsets (m), rz0 (deg), start offset; with
+    ``cfg.sample``, the seeded sample of the grid's starts at each rz0."""
     n = int(cfg.grid)
     if n < 1:
         raise ValueError(f"grid: expected >= 1 points per axis, got {cfg.grid}")
@@ -63,11 +98,14 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
     zs = np.linspace(-cfg.extent_z, cfg.extent_z, n) if n > 1 else np.zeros(1)
     w_T_cd = desired_pose(DESIRED_DISTANCE, cfg.tilt, cfg.scene)
     target = view_centre(w_T_cd)
+    keep = set(sample_indices(n ** 3, cfg.sample, cfg.seed))
     tasks = []
     for rz in cfg.rz:
         for i, x in enumerate(xs):
             for j, y in enumerate(xs):
                 for k, z in enumerate(zs):
+                    if (i * n + j) * n + k not in keep:
+                        continue
                     tid = f"rz{int(rz)}_{i}_{j}_{k}"
                     height = w_T_cd[2, 3] + z
                     if abs(x) < 1e-12 and abs(y) < 1e-12 and cfg.tilt == 0.0:
@@ -81,13 +119,12 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
 
 
 def _task_config(cfg: SweepConfig, start) -> TaskConfig:
-    # at rest: < 10 um per iteration; diverged: 3x the initial error + 0.5 m (a start turned about
-    # its optical axis detours by 10 cm or more on its way back)
-    options = {"rest_t": 1e-5, "rest_r": 1e-3, "stall_window": cfg.stall_window, "diverge_margin": 0.5,
-               **cfg.extra}
+    # at rest: < 10 um per iteration; diverged: 3x the initial error (rotation included) + 0.5 m
+    options = {"rest_t": 1e-5, "rest_r": 1e-3, "stall_window": cfg.resolved("stall_window"), "diverge_margin": 0.5,
+               "size": tuple(cfg.resolved("size")), **cfg.extra}
     return TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, start=tuple(start),
-                      max_iter=cfg.max_iter, distance=DESIRED_DISTANCE, debias=cfg.debias, tilt=cfg.tilt,
-                      scene=cfg.scene,
+                      max_iter=cfg.resolved("max_iter"), distance=DESIRED_DISTANCE, debias=cfg.debias,
+                      as_printed=cfg.as_printed, tilt=cfg.tilt, scene=cfg.scene,
                       tol_t=STRICT[0], tol_r=STRICT[1], **options)
 
 
@@ -96,10 +133,16 @@ def run_one(cfg: SweepConfig, task: dict) -> dict:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     record = {"id": task["id"], "rz0": task["rz0"], "grid": task["grid"], "start": task["start"]}
     t0 = time.perf_counter()
+    task_cfg = _task_config(cfg, task["start"])
     try:
-        out = run_task(_task_config(cfg, task["start"]))
+        check_task(task_cfg)
     except ValueError as exc:  # e.g. the start sees nothing of the reference
         return {**record, "converged": False, "reason": f"invalid start: {exc}", "iterations": 0,
+                "timing": {"task_s": time.perf_counter() - t0}}
+    try:
+        out = run_task(task_cfg)
+    except ValueError as exc:  # a bug, not an outcome: kept in the record, the sweep goes on
+        return {**record, "converged": False, "reason": f"error during the task: {exc}", "iterations": 0,
                 "timing": {"task_s": time.perf_counter() - t0}}
     s = out.summary
     keys = ("converged", "reason", "iterations", "initial_error_t_m", "initial_error_r_deg", "final_error_t_m",
@@ -180,6 +223,7 @@ def run_sweep(cfg: SweepConfig, out_dir, *, workers: int = 1, backend: str = "lo
     """Runs (or resumes) a sweep; returns {"results": [...], "table": [...], "bad_lines": [...]}."""
     if cfg.method not in METHODS:
         raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {cfg.method!r}")
+    cfg.resolved("size")  # checks the protocol
     if backend not in ("local", "ray"):
         raise ValueError(f"backend: expected 'local' or 'ray', got {backend!r}")
     if int(workers) < 1:
@@ -268,13 +312,30 @@ def convergence_hull(points):
     return ConvexHull(pts)
 
 
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson interval of a binomial proportion k / n, in %."""
+    if n == 0:
+        return math.nan, math.nan
+    p, d = k / n, 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / d
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return 100 * (centre - half), 100 * (centre + half)
+
+
+#: The ball around the desired pose over which table_i also reports the convergence ratio (m).
+NEAR_RADIUS = 1.0
+
+
 def table_i(results) -> list[dict]:
-    """Per rz0: convergence ratios (strict, loose, 10 % of the initial error), mean path
-    length and geodesic integral and mean final error over the (strictly) converged runs."""
+    """Per rz0: convergence ratios (strict with its 95 % interval, loose, 10 % of the
+    initial error, strict within NEAR_RADIUS of the goal), mean path length and geodesic
+    integral and mean final error over the (strictly) converged runs, convex hull."""
     rows = []
     for rz in sorted({r["rz0"] for r in results}):
         rs = [r for r in results if r["rz0"] == rz]
         conv = [r for r in rs if _ok(r, STRICT)]
+        near = [r for r in rs if "grid" in r and float(np.linalg.norm(r["grid"])) <= NEAR_RADIUS + 1e-9]
+        lo, hi = wilson(len(conv), len(rs))
         tenth = [r for r in rs if r.get("iterations", 0) > 0 and "final_error_t_m" in r
                  and r["final_error_t_m"] < 0.1 * r["initial_error_t_m"]]
         paper = PAPER_TABLE_I.get(int(rz), (math.nan, math.nan, math.nan))
@@ -283,7 +344,10 @@ def table_i(results) -> list[dict]:
         rows.append({
             "rz0_deg": rz, "tasks": len(rs),
             "convergence_pct": 100.0 * len(conv) / len(rs),
+            "convergence_ci_low_pct": lo, "convergence_ci_high_pct": hi,
             "convergence_loose_pct": 100.0 * sum(_ok(r, LOOSE) for r in rs) / len(rs),
+            "near_tasks": len(near),
+            "convergence_near_pct": 100.0 * sum(_ok(r, STRICT) for r in near) / len(near) if near else math.nan,
             "convergence_tenth_pct": 100.0 * len(tenth) / len(rs),
             "path_length_m": _mean(conv, "path_length_m"),
             "geodesic_integral_m2": _mean(conv, "geodesic_integral_m2"),
@@ -298,13 +362,16 @@ def table_i(results) -> list[dict]:
 
 
 def format_table(rows) -> str:
-    head = ("| rz0 (deg) | tasks | convergence % (paper) | loose 1 cm/1 deg % | 10 % of initial % | "
-            "path length m (paper) | integral m^2 (paper) | final error mm, deg | iterations | hull m^3 (radius m) |")
-    lines = [head, "|---|---|---|---|---|---|---|---|---|---|"]
+    head = ("| rz0 (deg) | tasks | convergence % (paper) | 95 % interval | loose 1 cm/1 deg % | 10 % of initial % | "
+            f"within {NEAR_RADIUS:g} m % | path length m (paper) | integral m^2 (paper) | final error mm, deg | "
+            "iterations | hull m^3 (radius m) |")
+    lines = [head, "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
+        lo, hi = r["convergence_ci_low_pct"], r["convergence_ci_high_pct"]
         lines.append(f"| {r['rz0_deg']:.0f} | {r['tasks']} | "
-                     f"{r['convergence_pct']:.1f} ({r['paper_convergence_pct']}) | "
+                     f"{r['convergence_pct']:.1f} ({r['paper_convergence_pct']}) | {lo:.1f}-{hi:.1f} | "
                      f"{r['convergence_loose_pct']:.1f} | {r['convergence_tenth_pct']:.1f} | "
+                     f"{r['convergence_near_pct']:.1f} ({r['near_tasks']}) | "
                      f"{r['path_length_m']:.2f} ({r['paper_path_length_m']}) | "
                      f"{r['geodesic_integral_m2']:.3f} ({r['paper_geodesic_integral_m2']}) | "
                      f"{r['final_error_t_mm']:.3f}, {r['final_error_r_deg']:.3f} | {r['iterations']:.0f} | "

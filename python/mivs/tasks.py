@@ -19,7 +19,7 @@ from ._validate import as_bins, as_choice, as_positive
 from .baselines import SIMULATED_CONTRAST, SIMULATED_TILTS, HybridServo, SiftServo
 from .camera import CameraIntrinsics
 from .geometry import expm_twist, pose_error, pose_from_offset
-from .mi import AdaptiveGainServo, CoarseToFineServo, MIServo
+from .mi import AdaptiveGainServo, CoarseToFineServo, MIServo, coarse_to_fine_sigmas
 from .photometric import PhotometricServo
 from .servo import Safety, ServoResult, StopRule, TaskStopped, servo_loop, trajectory_metrics
 from .sim.common import DRAPE_RELIEF, NOISE_SIGMA, SPLIT_SHADOW
@@ -28,11 +28,14 @@ from .textures import MULTIMODAL, TEXTURES, load_image, load_texture
 
 __all__ = ["METHODS", "PAPER_TASKS", "RENDERERS", "TaskConfig", "TaskOutcome", "check_task", "parse_start", "run_task"]
 
-METHODS = ("mi", "ssd", "sift", "hybrid", "mi-c2f", "mi-depth", "mi-adapt", "mi-c2f-adapt", "mi-hybrid")
-#: Prefilter widths (px at 320x240) of the coarse-to-fine MI law "mi-c2f" (ours, not the
-#: paper's); they scale with the image width, the last level staying the paper's 1 px.
-C2F_SIGMAS = (8.0, 4.0, 2.0, 1.0)
+METHODS = ("mi", "ssd", "sift", "hybrid", "mi-depth", "mi-adapt", "mi-hybrid")
+#: The options of the ``ssd`` law (``as_printed``: none, [CM11]): ViSP's 10-pixel border and its
+#: damping 0.01 for 90 iterations then 1e-4, and the 5x5 prefilter in place of its 7-tap
+#: derivative filter (both smooth the image gradients; measured in docs/results.md).
+SSD_CHOICES = {"prefilter": True, "border": 10, "mu_final": 1e-4, "mu_switch": 90}
 RENDERERS = ("mujoco", "planar")
+#: What the camera sees beyond the texture: its mean grey level, or black.
+BACKGROUNDS = ("mean", "black")
 SCENES = ("plane", "drape")
 PERTURBATIONS = ("none", "lights", "spotlight", "split", "occlusion", "noise")
 #: Perturbations and scenes the planar renderer can show; the others need MuJoCo.
@@ -126,7 +129,10 @@ class TaskConfig:
     gain: float = 20.0  # lambda (1/s); with dt = 0.04 s each step is 0.8 of the Newton step
     dt: float = 0.04  # control period (s)
     bins: int = 8
-    debias: bool = False
+    as_printed: bool = False  # the laws as printed: MI with one 5x5 prefilter, undamped, L_MI to 0; SSD as [CM11]
+    debias: bool | None = None  # regulate L_MI - L_MI(I*); None: the law's default (ours on, printed off)
+    background: str = "mean"  # what the camera sees beyond the texture (planar renderer and MuJoCo)
+    law_options: dict = field(default_factory=dict)  # further options of the MI law (CoarseToFineServo)
     mu: float = 0.01  # Levenberg-Marquardt damping of the SSD law
     seed: int = 0
     tol_t: float = 1e-2  # success: final pose error below 1 cm and 1 deg (the loose criterion
@@ -134,7 +140,9 @@ class TaskConfig:
     rest_t: float = 1e-6  # at rest: per-iteration motion below these for `patience` iterations
     rest_r: float = 1e-4
     patience: int = 10
-    diverge_factor: float = 3.0  # fail once the error exceeds this times the initial one + diverge_margin
+    # fail ("diverged") once the translation error exceeds diverge_factor x the initial error, translation
+    # plus rotation at the desired distance (so a pure turn has a bound too), + diverge_margin
+    diverge_factor: float = 3.0
     diverge_margin: float = 0.1  # m
     stall_window: int = 0  # iterations; > 0: stop when the error falls by < stall_progress in them
     stall_progress: float = 0.01
@@ -146,6 +154,7 @@ class TaskConfig:
         as_choice(self.scene, "scene", SCENES)
         as_choice(self.perturb, "perturb", PERTURBATIONS)
         as_choice(self.renderer, "renderer", RENDERERS)
+        as_choice(self.background, "background", BACKGROUNDS)
         self.start = parse_start(self.start)
         if self.renderer == "planar" and (self.scene != "plane" or self.perturb not in PLANAR_PERTURBATIONS):
             raise ValueError(f"renderer: the planar renderer shows scene 'plane' with perturb in "
@@ -196,7 +205,7 @@ class _PlanarTask:
 
     def __init__(self, cfg: TaskConfig, texture, camera):
         self.cfg, self.camera = cfg, camera
-        self.scene = PlanarScene(texture, cfg.width_m, camera, size=cfg.size)
+        self.scene = PlanarScene(texture, cfg.width_m, camera, size=cfg.size, background=cfg.background)
         self.task_scene = self.scene
         self.rng = np.random.default_rng(cfg.seed)
         self.started = False
@@ -212,7 +221,8 @@ class _PlanarTask:
         if self.cfg.perturb == "split":
             tex = self.scene.texture.copy()
             tex[:, tex.shape[1] // 2 :] *= SPLIT_SHADOW
-            self.task_scene = PlanarScene(tex, self.cfg.width_m, self.camera, size=self.cfg.size)
+            self.task_scene = PlanarScene(tex, self.cfg.width_m, self.camera, size=self.cfg.size,
+                                          background=self.scene.background)  # the wall is not shaded
         return np.array(w_T_c0, dtype=float)
 
     def render(self, pose):
@@ -236,6 +246,7 @@ class _MujocoTask:
 
         self.cfg = cfg
         self.scene = GantryScene(texture, cfg.width_m, fovy=cfg.fovy, size=cfg.size, scene=cfg.scene,
+                                 background=cfg.background,
                                  perturb=cfg.perturb, seed=cfg.seed)
 
     def reference(self, w_T_cd):
@@ -282,21 +293,19 @@ def task_scene(cfg: TaskConfig, texture, camera):
     return (_MujocoTask if cfg.renderer == "mujoco" else _PlanarTask)(cfg, texture, camera)
 
 
-def _mi_collapse(law, reference):
-    """The `check` of the MI laws: fail once MI drops below MI_COLLAPSE x MI(I*, I*)."""
-    floor = MI_COLLAPSE * law.mutual_information(reference)
+def _mi_collapse(law):
+    """The `check` of the MI laws: fail once MI drops below MI_COLLAPSE x MI(I*, I*) at the
+    paper's prefilter width. A coarse level of CoarseToFineServo is not checked: its own
+    MI(I*, I*) can be a hundredth of the fine one's, and far from the goal its ratio
+    drops below MI_COLLAPSE on views that it brings back."""
 
     def check(image, v, mi):
+        if not getattr(law, "at_finest_level", True):
+            return None
+        floor = MI_COLLAPSE * law.reference_mutual_information
         return f"MI collapse (MI = {mi:.4f} < {floor:.4f})" if mi < floor else None
 
     return check
-
-
-def c2f_sigmas(width: int) -> tuple[float, ...]:
-    """C2F_SIGMAS for an image `width` pixels wide: the same widths relative to the image,
-    coarse levels under 1 px dropped, the paper's 1 px last."""
-    coarse = [s * width / 320.0 for s in C2F_SIGMAS[:-1]]
-    return (*[s for s in coarse if s > 1.0], 1.0)
 
 
 def _constant_depth(cfg: TaskConfig) -> float:
@@ -304,38 +313,50 @@ def _constant_depth(cfg: TaskConfig) -> float:
     return cfg.distance / math.cos(math.radians(cfg.tilt))
 
 
+def mi_law(cfg: TaskConfig, reference, camera, depth=None):
+    """The MI law of the task's MI methods: ``CoarseToFineServo`` (eq. 21 with the choices
+    of mivs), or with ``as_printed`` the paper's single-level ``MIServo``."""
+    depth = _constant_depth(cfg) if depth is None else depth
+    if cfg.as_printed:
+        return MIServo(reference, camera, depth=depth, bins=cfg.bins, gain=cfg.gain, debias=bool(cfg.debias),
+                       **cfg.law_options)
+    options = {"sigmas": coarse_to_fine_sigmas(cfg.size[0]), **cfg.law_options}
+    return CoarseToFineServo(reference, camera, depth=depth, gain=cfg.gain, bins=cfg.bins,
+                             debias=True if cfg.debias is None else cfg.debias, **options)
+
+
 def _law(cfg: TaskConfig, reference, camera, depth_map=None):
-    if cfg.method in ("mi", "mi-depth"):
-        depth = _constant_depth(cfg) if cfg.method == "mi" else depth_map
-        law = MIServo(reference, camera, depth=depth, bins=cfg.bins, gain=cfg.gain, debias=cfg.debias)
-        return law, law.mutual_information, _mi_collapse(law, reference)
-    if cfg.method in ("mi-c2f", "mi-c2f-adapt"):
-        law = CoarseToFineServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain,
-                                sigmas=c2f_sigmas(cfg.size[0]), dt=cfg.dt, bins=cfg.bins, debias=cfg.debias)
-        if cfg.method == "mi-c2f-adapt":
+    if cfg.method in ("mi", "mi-depth", "mi-adapt"):
+        law = mi_law(cfg, reference, camera, depth_map if cfg.method == "mi-depth" else None)
+        if cfg.method == "mi-adapt":
             law = AdaptiveGainServo(law)
-        return law, law.mutual_information, _mi_collapse(law, reference)
-    if cfg.method == "mi-adapt":
-        law = AdaptiveGainServo(MIServo(reference, camera, depth=_constant_depth(cfg), bins=cfg.bins, gain=cfg.gain,
-                                        debias=cfg.debias))
-        return law, law.mutual_information, _mi_collapse(law, reference)
+        return law, law.mutual_information, _mi_collapse(law)
     if cfg.method == "ssd":
-        law = PhotometricServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, mu=cfg.mu)
+        law = PhotometricServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, mu=cfg.mu,
+                               **({} if cfg.as_printed else SSD_CHOICES))
         return law, law.cost, None
     if cfg.method == "sift":
         law = SiftServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain)
         return law, law.cost, None
-    law = HybridServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, bins=cfg.bins, debias=cfg.debias,
+    law = HybridServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain,
+                      mi=mi_law(cfg, reference, camera),
                       **({"fallback": True, "tilts": SIMULATED_TILTS, "contrast": SIMULATED_CONTRAST}
                          if cfg.method == "mi-hybrid" else {}))
     if cfg.method == "hybrid":
         return law, law.cost, None
-    collapse = _mi_collapse(law.mi, reference)
+    collapse = _mi_collapse(law.mi)
 
     def check(image, v, mi):  # MI's own failure rule, once MI drives the camera
         return None if law.switch_iteration is None else collapse(image, v, mi)
 
     return law, law.cost, check
+
+
+def divergence_bound(cfg: TaskConfig, error_t: float, error_r_deg: float) -> float:
+    """The translation error (m) beyond which a task has diverged: diverge_factor x the
+    initial error, its rotation counted as the arc it sweeps at the desired distance
+    (a pure turn about the optical axis has room to detour), + diverge_margin."""
+    return cfg.diverge_factor * (error_t + cfg.distance * math.radians(error_r_deg)) + cfg.diverge_margin
 
 
 def _filled(depth: np.ndarray) -> np.ndarray:
@@ -389,10 +410,10 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
                 on_frame(img, desired)
             return img
 
-        et0, _ = pose_error(pose0, w_T_cd)
+        et0, er0 = pose_error(pose0, w_T_cd)
         stop = StopRule(max_iter=cfg.max_iter, tol_t=cfg.tol_t, tol_r=cfg.tol_r, stop_on_success=False,
                         rest_t=cfg.rest_t, rest_r=cfg.rest_r, patience=cfg.patience,
-                        max_error_t=cfg.diverge_factor * et0 + cfg.diverge_margin, stall_window=cfg.stall_window,
+                        max_error_t=divergence_bound(cfg, et0, er0), stall_window=cfg.stall_window,
                         stall_progress=cfg.stall_progress)
         safety = Safety(max_linear=cfg.max_linear, max_angular=cfg.max_angular, workspace=WORKSPACE)
         res = servo_loop(render, law, pose0, w_T_cd, dt=cfg.dt, stop=stop, move=sim.move, cost=cost,
@@ -402,6 +423,7 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
             res.events["switch_reason"] = law.switch_reason
         if getattr(law, "switch_iterations", None):
             res.events["switch_iterations"] = list(law.switch_iterations)
+            res.events["switch_rules"] = list(law.switch_rules)
         final = sim.render(res.poses[-1])
     finally:
         sim.close()

@@ -1,5 +1,6 @@
-"""The adaptive-gain MI law (an addition to the paper): the paper's direction, a gain that
-grows while MI increases; it converges where eq. (21) does, and where eq. (21) only creeps."""
+"""The adaptive-gain MI law (an addition to the paper): the direction of an MI law, a gain
+that grows while MI increases; it converges where its law does, and, on eq. (21) as
+printed, where that law only creeps."""
 
 import mivs
 import numpy as np
@@ -48,15 +49,17 @@ def _run(method, start, **kw):
 
 def test_adaptive_gain_converges_on_the_nominal_task():
     s = _run("mi-adapt", PAPER_TASKS["nominal"])
-    paper = _run("mi", PAPER_TASKS["nominal"])
+    paper = _run("mi", PAPER_TASKS["nominal"], as_printed=True)
     assert s["converged"] and paper["converged"], (s["reason"], paper["reason"])
     assert s["final_error_t_m"] < 1e-3 and s["final_error_r_deg"] < 0.1
     assert s["iterations"] <= paper["iterations"]
 
 
 def test_adaptive_gain_converges_where_eq21_creeps():
-    paper = _run("mi", DIAGONAL, distance=DESIRED_DISTANCE, max_iter=2000)  # the sweep's budget
-    ours = _run("mi-adapt", DIAGONAL, distance=DESIRED_DISTANCE, max_iter=2000)
+    # the start sees past the texture's edge: the black beyond it, as when this case was found
+    kw = {"distance": DESIRED_DISTANCE, "max_iter": 2000, "as_printed": True, "background": "black"}
+    paper = _run("mi", DIAGONAL, **kw)
+    ours = _run("mi-adapt", DIAGONAL, **kw)  # the same law, adapted
     assert not paper["converged"] and paper["final_error_t_m"] > 1.0
     assert ours["converged"], ours["reason"]
     assert ours["final_error_t_m"] < 1e-3 and ours["final_error_r_deg"] < 0.1

@@ -62,7 +62,9 @@ def test_hybrid_switches_to_mi_and_records_when():
 @pytest.mark.sim
 def test_under_split_lighting_mi_converges_and_ssd_does_not_reach_its_accuracy():
     pytest.importorskip("mujoco")
-    cfg = TaskConfig(perturb="split", start=PAPER_TASKS["nominal"], max_iter=400)
+    # the coarse levels are slowed by the shadow: the mi law needs about 450 iterations here,
+    # eq. (21) as printed about 130 (docs/results.md)
+    cfg = TaskConfig(perturb="split", start=PAPER_TASKS["nominal"], max_iter=600)
     mi, ssd = run_comparison(cfg, methods=("mi", "ssd"))
     assert mi.summary["converged"], mi.summary["reason"]
     assert ssd.summary["final_error_t_m"] > 10 * mi.summary["final_error_t_m"]
@@ -151,7 +153,7 @@ def _oblique_sweep_task(method):
     """The OBLIQUE start as the 21-point sweep runs it (paper size, its stop rules)."""
     from mivs.sweep import SweepConfig, grid_tasks, run_one
 
-    cfg = SweepConfig(grid=21, rz=(0,), method=method)
+    cfg = SweepConfig(grid=21, rz=(0,), method=method, max_iter=2000, stall_window=300)
     task = next(t for t in grid_tasks(cfg) if t["id"] == "rz0_17_1_6")
     assert np.allclose(task["grid"], OBLIQUE)
     return run_one(cfg, task)

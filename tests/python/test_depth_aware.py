@@ -69,10 +69,13 @@ def test_depth_aware_mi_converges_where_eq21_does():
 
 def test_depth_aware_mi_converges_on_a_tilted_plane_where_eq21_diverges():
     """30 degrees of tilt, 8 cm / 7 deg off: with one Z (the depth at the image centre)
-    eq. (21) runs away at full speed; with the desired view's depth map it converges."""
+    eq. (21) runs away at full speed; with the desired view's depth map it converges. Both
+    regulate L_MI - L_MI(I*), so that the depth map is the only difference (without it, the
+    fixed-window offset of the printed task is 4.5 mm here, with the texture's mean grey
+    beyond the texture)."""
     start = (0.06, -0.04, 0.03, 4, -3, 5)
-    paper = _task("mi", start, tilt=30.0)
-    ours = _task("mi-depth", start, tilt=30.0)
+    paper = _task("mi", start, tilt=30.0, as_printed=True, debias=True)
+    ours = _task("mi-depth", start, tilt=30.0, as_printed=True, debias=True)
     assert not paper["converged"] and paper["final_error_t_m"] > 0.1, paper["reason"]
     assert ours["converged"], ours["reason"]
     assert ours["final_error_t_m"] < 2e-3 and ours["final_error_r_deg"] < 0.1

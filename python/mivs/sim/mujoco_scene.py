@@ -26,6 +26,7 @@ import numpy as np  # noqa: E402
 from .._validate import as_choice, as_image, as_positive  # noqa: E402
 from ..camera import CameraIntrinsics  # noqa: E402
 from .common import DRAPE_RELIEF, NOISE_SIGMA, SPLIT_SHADOW  # noqa: E402
+from .planar import background_level  # noqa: E402
 
 try:
     import mujoco
@@ -59,6 +60,10 @@ def _lamp_position(k: int, t: float) -> tuple[float, float]:
 _OCCLUDERS = 3
 
 
+#: How far below z = 0 the background floor lies (m): out of the depth buffer's reach of the surface.
+_FLOOR_GAP = 0.005
+
+
 class JointLimitError(RuntimeError):
     """A commanded motion drove a gantry joint into its limit."""
 
@@ -78,7 +83,7 @@ def drape_heights(n: int = _HFIELD_SIZE) -> np.ndarray:
     return (z - z.min()) / (z.max() - z.min())
 
 
-def _scene_xml(width_m, height_m, fovy, size, scene, perturb):
+def _scene_xml(width_m, height_m, fovy, size, scene, perturb, background=None):
     hx, hy = width_m / 2, height_m / 2
     w, h = size
     ambient = {"none": 1.0, "noise": 1.0, "occlusion": 1.0, "split": 1.0, "lights": 0.4, "spotlight": 0.35}[perturb]
@@ -95,6 +100,12 @@ def _scene_xml(width_m, height_m, fovy, size, scene, perturb):
         surface = '<geom name="surface" type="hfield" hfield="drape" material="surface_mat"/>'
         hfield = (f'<hfield name="drape" nrow="{_HFIELD_SIZE}" ncol="{_HFIELD_SIZE}" '
                   f'size="{hx} {hy} {DRAPE_RELIEF} 0.01"/>')
+    floor_material = ""
+    if background is not None:  # a floor of that grey level under the surface, to the horizon
+        g = background / 255.0
+        floor_material = f'<material name="floor_mat" rgba="{g} {g} {g} 1" {specular}/>'
+        surface += (f'<geom name="background" type="plane" size="0 0 {max(hx, hy)}" pos="0 0 {-_FLOOR_GAP}" '
+                    f'material="floor_mat"/>')
     lights = ""
     if scene == "drape":
         lights += ('<light name="sky" type="directional" dir="0.3 0.2 -1" diffuse="0.25 0.25 0.25" '
@@ -136,6 +147,7 @@ def _scene_xml(width_m, height_m, fovy, size, scene, perturb):
   <asset>
     <texture name="surface_tex" type="2d" file="surface.png" colorspace="linear"/>
     <material name="surface_mat" texture="surface_tex" texrepeat="1 1" texuniform="false" {specular}/>
+    {floor_material}
     {hfield}
   </asset>
   <worldbody>
@@ -187,6 +199,9 @@ class GantryScene:
         What changes between the reference image and the task (see ``start_task``).
     seed : int
         Seed of the image noise.
+    background : "mean", "black" or float
+        A floor of this grey level beyond the textured surface (the texture's
+        mean by default, see ``PlanarScene``); "black": none.
 
     Notes
     -----
@@ -196,15 +211,17 @@ class GantryScene:
     """
 
     def __init__(self, texture, width_m: float = 2.4, *, fovy: float = 60.0, size=(320, 240),
-                 scene: str = "plane", perturb: str = "none", seed: int = 0) -> None:
+                 scene: str = "plane", perturb: str = "none", seed: int = 0, background="mean") -> None:
         tex = np.clip(np.round(as_image(texture, "texture")), 0, 255).astype(np.uint8)
+        grey = background_level(background, tex)
         self.width_m = as_positive(width_m, "width_m")
         self.height_m = self.width_m * tex.shape[0] / tex.shape[1]
         self.scene = as_choice(scene, "scene", SCENES)
         self.perturb = as_choice(perturb, "perturb", PERTURBATIONS)
         self.size = (int(size[0]), int(size[1]))
         self.camera = CameraIntrinsics.from_fovy(fovy, *self.size)
-        xml = _scene_xml(self.width_m, self.height_m, float(fovy), self.size, self.scene, self.perturb)
+        xml = _scene_xml(self.width_m, self.height_m, float(fovy), self.size, self.scene, self.perturb,
+                         None if background == "black" else grey)
         with mujoco.MjVfs() as vfs:
             vfs["surface.png"] = _png(tex)
             self.model = mujoco.MjModel.from_xml_string(xml, vfs=vfs)

@@ -12,7 +12,7 @@ import numpy as np
 from .._validate import as_image, as_positive
 from ..camera import CameraIntrinsics
 
-__all__ = ["PlanarScene", "fronto_parallel_pose"]
+__all__ = ["PlanarScene", "background_level", "fronto_parallel_pose"]
 
 #: Camera-to-world rotation of a camera looking straight down at the plane
 #: (x_c = +x_w, y_c = -y_w, z_c = -z_w): the texture appears unmirrored.
@@ -41,6 +41,11 @@ class PlanarScene:
         Image size in pixels.
     interpolation : int
         OpenCV interpolation flag (bilinear by default).
+    background : "mean", "black" or float
+        The grey level the camera sees beyond the texture and above the horizon:
+        the texture's mean by default (a poster on a wall of its average tone, so
+        that oblique and distant views see a scene, not a black frame), 0, or a
+        given value in [0, 255].
     """
 
     def __init__(
@@ -50,8 +55,10 @@ class PlanarScene:
         camera: CameraIntrinsics,
         size: tuple[int, int] = (320, 240),
         interpolation: int = cv2.INTER_LINEAR,
+        background="mean",
     ) -> None:
         self.texture = as_image(texture, "texture")
+        self.background = background_level(background, self.texture)
         self.width_m = as_positive(width_m, "width_m")
         self.camera = camera
         self.size = (int(size[0]), int(size[1]))
@@ -95,18 +102,42 @@ class PlanarScene:
         h = self.homography(w_T_c)
         flags = self.interpolation | cv2.WARP_INVERSE_MAP
         img = cv2.warpPerspective(self._texture32, h, self.size, flags=flags,
-                                  borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+                                  borderMode=cv2.BORDER_CONSTANT, borderValue=self.background)
         img = np.clip(img, 0.0, 255.0, out=img).astype(np.float64)  # float32 rounding can pass 255
+        far = ~np.isfinite(img)  # rays nearly parallel to the plane: the warp divides by ~0
+        if far.any():
+            img[far] = self.background  # where they meet the plane is far beyond the texture
+        toward = self._toward_plane(w_T_c)
+        if toward is not None:  # the horizon is in view: the homography folds the sky onto the plane
+            img[~toward] = self.background
         if not with_mask:
             return img
         inside = cv2.warpPerspective(self._ones, h, self.size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
                                      borderMode=cv2.BORDER_CONSTANT, borderValue=0.0) > 0.5
-        # pixels whose ray points away from the plane see nothing
+        return img, inside if toward is None else inside & toward
+
+    def _toward_plane(self, w_T_c: np.ndarray) -> np.ndarray | None:
+        """Bool (H, W): the pixels whose ray meets the plane; None when all of them do."""
+        # the ray's height change is linear in (u, v): its sign over the image is that of the corners
+        a = (w_T_c[:3, :3] @ np.linalg.inv(self.camera.K))[2] * -np.sign(w_T_c[2, 3])
         w, hgt = self.size
+        corners = a @ np.array([[0, w - 1, 0, w - 1], [0, 0, hgt - 1, hgt - 1], [1, 1, 1, 1]], dtype=float)
+        if (corners > 0).all():
+            return None
         u, v = np.meshgrid(np.arange(w), np.arange(hgt))
-        d = (w_T_c[:3, :3] @ np.linalg.inv(self.camera.K))[2] @ np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
-        toward = (d.reshape(hgt, w) * -np.sign(w_T_c[2, 3])) > 0
-        return img, inside & toward
+        return a[0] * u + a[1] * v + a[2] > 0
+
+
+def background_level(background, texture: np.ndarray) -> float:
+    """The grey level of ``background`` ("mean", "black" or a value in [0, 255]) for ``texture``."""
+    if isinstance(background, str):
+        if background not in ("mean", "black"):
+            raise ValueError(f"background: expected 'mean', 'black' or a grey level, got {background!r}")
+        return float(np.mean(texture)) if background == "mean" else 0.0
+    value = float(background)
+    if not 0.0 <= value <= 255.0:
+        raise ValueError(f"background: expected a grey level in [0, 255], got {background}")
+    return value
 
 
 def visible_fraction(camera: CameraIntrinsics, size, w_T_c: np.ndarray, w_T_cd: np.ndarray,
