@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import cv2
@@ -10,10 +9,11 @@ import mivs
 import numpy as np
 import pytest
 from mivs.sim import PlanarScene, fronto_parallel_pose
+from mivs.textures import TEXTURES, load_texture
 
 SEED = 20111011
-#: ../shared/data beside the repository (present in CI); tests that need it fail without it.
-SHARED_DATA = Path(os.environ.get("MIVS_SHARED_DATA", Path(__file__).resolve().parents[2] / ".." / "shared" / "data"))
+#: Test images beside the suite (tests/data, with their attribution); the package ships the rest.
+TEST_DATA = Path(__file__).resolve().parents[1] / "data"
 
 #: The C++ kernel against the NumPy oracle (same equations, other summation order).
 ORACLE_RTOL = 1e-10
@@ -30,11 +30,14 @@ def rng(request):
     return np.random.default_rng(seed)
 
 
-def shared_texture(name: str) -> np.ndarray:
-    path = SHARED_DATA / "textures" / name
-    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+def texture(name: str) -> np.ndarray:
+    """A grey texture by file name: a shipped one (``mivs.textures.load_texture``) or one of tests/data."""
+    stem = Path(name).stem
+    if stem in TEXTURES:
+        return load_texture(stem)
+    img = cv2.imread(str(TEST_DATA / name), cv2.IMREAD_GRAYSCALE)
     if img is None:
-        raise FileNotFoundError(f"test data missing: {path} (clone the project beside ../shared)")
+        raise FileNotFoundError(f"test image missing: {TEST_DATA / name}")
     return img
 
 

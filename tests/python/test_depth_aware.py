@@ -3,7 +3,7 @@
 import mivs
 import numpy as np
 import pytest
-from conftest import planar_scene, shared_texture
+from conftest import planar_scene, texture
 from mivs.sim import fronto_parallel_pose
 
 #: A plane seen at 30 degrees: depth 0.87 to 1.73 m across the desired image.
@@ -15,7 +15,7 @@ def _rel(a, b):
 
 
 def test_planar_depth_map_is_the_depth_along_the_optical_axis(camera):
-    scene = planar_scene(shared_texture("camera.png"), camera)
+    scene = planar_scene(texture("camera.png"), camera)
     depth = scene.depth(fronto_parallel_pose(1.3))
     np.testing.assert_allclose(depth, 1.3)
 
@@ -24,7 +24,7 @@ def test_planar_depth_map_is_the_depth_along_the_optical_axis(camera):
 def test_a_depth_map_makes_the_gradient_exact_on_a_tilted_plane(camera, offset):
     """With the constant depth the gradient misses finite differences by ~5 %;
     with the desired pose's depth map by ~1-2 % (rendering and the pose offset)."""
-    scene = planar_scene(shared_texture("camera.png"), camera, width_m=4.0, blur_texels=4.0)
+    scene = planar_scene(texture("camera.png"), camera, width_m=4.0, blur_texels=4.0)
     w_T_cd = mivs.pose_from_offset(fronto_parallel_pose(1.0), TILT)
     ref, depth = scene.render(w_T_cd), scene.depth(w_T_cd)
     pose = w_T_cd @ mivs.pose_from_offset(np.eye(4), offset)

@@ -11,7 +11,7 @@
 import mivs
 import numpy as np
 import pytest
-from conftest import FD_RTOL_GRADIENT, FD_RTOL_HESSIAN, planar_scene, shared_texture
+from conftest import FD_RTOL_GRADIENT, FD_RTOL_HESSIAN, planar_scene, texture
 from mivs import _core
 
 #: Rendered images: relative error of the 6-vector and of the 6x6 matrix (Frobenius).
@@ -77,7 +77,7 @@ def test_taylor_remainder_shrinks_quadratically(rng):
 
 
 def test_a_small_step_along_the_gradient_increases_mi(rng, camera, desired_pose):
-    scene = planar_scene(shared_texture("camera.png"), camera, blur_texels=2.0)
+    scene = planar_scene(texture("camera.png"), camera, blur_texels=2.0)
     servo = mivs.MIServo(scene.render(desired_pose), camera)
     pose = mivs.pose_from_offset(desired_pose, [0.03, -0.02, 0.02, 2, -1, 3])
     g = servo.gradient(scene.render(pose))
@@ -100,7 +100,7 @@ def test_gradient_and_hessian_on_rendered_images(camera, desired_pose, offset):
     blurred (RENDER_BLUR) so that the bilinear renderer's sub-pixel phase does not
     dominate the finite differences; the scene is a plane that is not
     fronto-parallel at these poses, while the kernel assumes constant depth."""
-    scene = planar_scene(shared_texture("camera.png"), camera, blur_texels=RENDER_BLUR)
+    scene = planar_scene(texture("camera.png"), camera, blur_texels=RENDER_BLUR)
     servo = mivs.MIServo(scene.render(desired_pose), camera, depth=1.0)
     pose = mivs.pose_from_offset(desired_pose, offset)
 
@@ -117,7 +117,7 @@ def test_gradient_and_hessian_on_rendered_images(camera, desired_pose, offset):
 
 
 def test_full_hessian_at_the_desired_pose_matches_finite_differences(camera, desired_pose):
-    scene = planar_scene(shared_texture("coffee.png"), camera, blur_texels=RENDER_BLUR)
+    scene = planar_scene(texture("coffee.png"), camera, blur_texels=RENDER_BLUR)
     servo = mivs.MIServo(scene.render(desired_pose), camera)
 
     def grad(d):
@@ -132,7 +132,7 @@ def test_full_hessian_at_the_desired_pose_matches_finite_differences(camera, des
 def test_h_star_is_negative_definite_and_eq22_is_positive(camera, desired_pose, name):
     """Sec. IV-B: H* is negative definite at the optimum; Appendix: the eq. (22)
     approximation is positive semi-definite there, so its Newton step descends."""
-    scene = planar_scene(shared_texture(name), camera)
+    scene = planar_scene(texture(name), camera)
     ref = scene.render(desired_pose)
     servo = mivs.MIServo(ref, camera)
     assert np.linalg.eigvalsh(servo.hessian_at_desired).max() < 0

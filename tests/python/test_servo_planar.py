@@ -4,7 +4,7 @@ import cv2
 import mivs
 import numpy as np
 import pytest
-from conftest import planar_scene, shared_texture
+from conftest import planar_scene, texture
 from mivs.servo import StopRule, servo_loop, trajectory_metrics
 
 #: About 5 cm and 5 degrees from the desired pose (camera frame, m and deg).
@@ -14,7 +14,7 @@ ACCURATE = StopRule(max_iter=300, tol_t=1e-4, tol_r=0.01)
 
 @pytest.fixture(scope="module")
 def scene(camera):
-    return planar_scene(shared_texture("camera.png"), camera)
+    return planar_scene(texture("camera.png"), camera)
 
 
 def _run(scene, law, desired_pose, stop=ACCURATE, start=START):
