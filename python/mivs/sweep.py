@@ -25,7 +25,8 @@ import numpy as np
 
 from .tasks import METHODS, TaskConfig, check_task, desired_pose, look_at_start, run_task, view_centre
 
-__all__ = ["PAPER_TABLE_I", "SweepConfig", "grid_tasks", "load_results", "run_sweep", "table_i"]
+__all__ = ["PAPER_TABLE_I", "SweepConfig", "completed_prefix", "grid_tasks", "load_results", "run_order", "run_sweep",
+           "table_i"]
 
 #: Desired camera height (m): atan(2 / 1.155) = 60 degrees at the grid's x = +-2 m.
 DESIRED_DISTANCE = 1.155
@@ -86,6 +87,31 @@ def sample_indices(n: int, sample: int | None, seed: int) -> list[int]:
         raise ValueError(f"sample: expected a positive number of starts, got {sample!r}")
     pick = np.random.default_rng(int(seed)).choice(n, size=min(int(sample), n), replace=False)
     return sorted(int(i) for i in pick)
+
+
+def run_order(tasks: list[dict], seed: int) -> list[dict]:
+    """The order a sweep runs its tasks in: each rz0's tasks in a seeded random order,
+    the rz0 values taken in turn. Outcomes do not depend on it; it makes the tasks done
+    when a sweep is stopped early a uniform random subsample of the grid at every rz0."""
+    rank = {}
+    for rz in sorted({t["rz0"] for t in tasks}):
+        ids = [t["id"] for t in tasks if t["rz0"] == rz]
+        perm = np.random.default_rng(int(seed)).permutation(len(ids))
+        rank.update({tid: int(r) for tid, r in zip(ids, perm)})
+    rz_index = {rz: i for i, rz in enumerate(sorted({t["rz0"] for t in tasks}))}
+    return sorted(tasks, key=lambda t: (rank[t["id"]], rz_index[t["rz0"]]))
+
+
+def completed_prefix(results_by_id: dict, tasks: list[dict], seed: int) -> list[dict]:
+    """The records of the longest run-order prefix (``run_order``) done at each rz0: an
+    unbiased subsample of an unfinished sweep, whatever ran out of order."""
+    out = []
+    for rz in sorted({t["rz0"] for t in tasks}):
+        for t in run_order([t for t in tasks if t["rz0"] == rz], seed):
+            if t["id"] not in results_by_id:
+                break
+            out.append(results_by_id[t["id"]])
+    return out
 
 
 def grid_tasks(cfg: SweepConfig) -> list[dict]:
@@ -236,7 +262,7 @@ def run_sweep(cfg: SweepConfig, out_dir, *, workers: int = 1, backend: str = "lo
     done, bad = load_results(path)
     if bad:  # rewrite the file with its good records only
         path.write_text("".join(json.dumps(done[t["id"]]) + "\n" for t in tasks if t["id"] in done))
-    todo = [t for t in tasks if t["id"] not in done]
+    todo = [t for t in run_order(tasks, cfg.seed) if t["id"] not in done]
     count = [len(tasks) - len(todo)]
 
     def on_result(rec):

@@ -125,3 +125,20 @@ def test_convergence_hull_of_known_shapes():
     assert row["hull_volume_m3"] == pytest.approx(4.0)
     assert row["hull_radius_m"] == pytest.approx((3.0 / np.pi) ** (1 / 3))  # the sphere of the same volume
     assert row["iterations"] == 5.0
+
+
+def test_run_order_interleaves_rz0_and_a_stopped_sweep_is_an_unbiased_prefix():
+    cfg = SweepConfig(grid=21, rz=(0.0, 10.0), sample=40, seed=3)
+    tasks = grid_tasks(cfg)
+    order = sweep.run_order(tasks, cfg.seed)
+    assert sorted(t["id"] for t in order) == sorted(t["id"] for t in tasks)
+    assert [t["rz0"] for t in order[:4]] == [0.0, 10.0, 0.0, 10.0]  # each rz0 advances in turn
+    assert [t["id"] for t in order] != [t["id"] for t in tasks]  # not the grid's order
+    # the order is a property of the whole task list, not of what is left to do
+    assert [t["id"] for t in sweep.run_order(tasks, cfg.seed)] == [t["id"] for t in order]
+    # a sweep stopped with the first 10 of the order done, plus one task out of order
+    done = {t["id"]: {"id": t["id"], "rz0": t["rz0"]} for t in order[:10]}
+    stray = order[30]
+    done[stray["id"]] = {"id": stray["id"], "rz0": stray["rz0"]}
+    prefix = sweep.completed_prefix(done, tasks, cfg.seed)
+    assert {r["id"] for r in prefix} == {t["id"] for t in order[:10]}  # the stray one is left out
