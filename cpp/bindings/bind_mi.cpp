@@ -36,13 +36,14 @@ py::tuple histogram_tuple(const mivs::JointHistogram& h) {
 
 }  // namespace
 
+// module_local: each instruction-set module (module.cpp) registers its own copy of the types.
 void bind_mi(py::module_& m) {
-  py::class_<mivs::MIDerivatives>(m, "MIDerivatives", "MI value with its gradient and Hessian.")
+  py::class_<mivs::MIDerivatives>(m, "MIDerivatives", py::module_local(), "MI value with its gradient and Hessian.")
       .def_readonly("value", &mivs::MIDerivatives::value)
       .def_readonly("gradient", &mivs::MIDerivatives::gradient)
       .def_readonly("hessian", &mivs::MIDerivatives::hessian);
 
-  py::class_<mivs::MIKernel>(m, "MIKernel", kKernelDoc)
+  py::class_<mivs::MIKernel>(m, "MIKernel", py::module_local(), kKernelDoc)
       .def(py::init([](const ImageRef& reference, std::optional<mivs::RowMatrixXu8> mask,
                        double px, double py, double u0, double v0, double depth, int bins,
                        int border, std::optional<mivs::RowMatrixXd> depth_map) {

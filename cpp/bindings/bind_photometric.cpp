@@ -12,7 +12,7 @@ using mivs::ImageRef;
 
 void bind_photometric(py::module_& m) {
   py::class_<mivs::PhotometricKernel>(
-      m, "PhotometricKernel",
+      m, "PhotometricKernel", py::module_local(),
       "SSD cost and the Gauss-Newton terms L_I^T e, L_I^T L_I of photometric servoing [CM11].")
       .def(py::init([](const ImageRef& reference, std::optional<mivs::RowMatrixXu8> mask,
                        double px, double py, double u0, double v0, double depth, int border) {

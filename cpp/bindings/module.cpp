@@ -1,8 +1,11 @@
-// The _core extension: each bind_<topic>.cpp adds its part; no math here.
+// The _core_<path> extensions: one per instruction-set path (CMakeLists.txt), the same
+// bindings around the kernel compiled for that path; each bind_<topic>.cpp adds its part.
 #include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
 
 #include <string>
+#include <vector>
 
 #include "mivs/validate.hpp"
 
@@ -13,8 +16,29 @@ void bind_mi(py::module_& m);
 void bind_photometric(py::module_& m);
 void bind_interaction(py::module_& m);
 
-PYBIND11_MODULE(_core, m) {
-  m.doc() = "C++ core of mivs: mutual information, its twist derivatives, photometric terms.";
+namespace {
+
+/// The instruction-set paths this CPU (and its OS) can run, best first. Compiled at the
+/// baseline instruction set in every module, so any module can answer on any x86-64 CPU.
+std::vector<std::string> cpu_paths() {
+  std::vector<std::string> paths;
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("x86-64-v4")) paths.emplace_back("avx512");
+  if (__builtin_cpu_supports("x86-64-v3")) paths.emplace_back("avx2");
+#endif
+  paths.emplace_back("portable");
+  return paths;
+}
+
+}  // namespace
+
+
+PYBIND11_MODULE(MIVS_MODULE, m) {
+  m.doc() = "C++ core of mivs: mutual information, its twist derivatives, photometric terms (the " MIVS_KERNEL_PATH
+            " instruction-set path).";
+  m.attr("kernel_path") = MIVS_KERNEL_PATH;
+  m.def("cpu_paths", &cpu_paths, "The instruction-set paths this CPU supports, best first.");
   bind_bspline(m);
   bind_mi(m);
   bind_photometric(m);

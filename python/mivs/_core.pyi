@@ -1,12 +1,22 @@
-"""Type stubs of the C++ extension (hand-written; tests/python/test_stubs.py keeps
-the names equal to the module's)."""
+"""Type stubs of the C++ extension as ``mivs._core`` re-exports it (hand-written;
+tests/python/test_stubs.py keeps the names equal to the module's)."""
 
+from types import ModuleType
 from typing import overload
 
 import numpy as np
 import numpy.typing as npt
 
 _Array = npt.NDArray[np.float64]
+
+PATHS: tuple[str, ...]
+BUILT: tuple[str, ...]
+SUPPORTED: tuple[str, ...]
+PATH: str
+kernel_path: str
+
+def load(path: str | None = None) -> ModuleType: ...
+def cpu_paths() -> list[str]: ...
 
 class MIDerivatives:
     @property
