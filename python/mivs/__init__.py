@@ -5,6 +5,7 @@ v = (vx, vy, vz, wx, wy, wz) in the camera frame; w_T_c <- w_T_c @ expm(v dt).
 """
 
 import os as _os
+from importlib import metadata as _metadata
 
 # Headless rendering by default (MuJoCo reads MUJOCO_GL once, when it is imported);
 # a backend the user chose is kept.
@@ -16,7 +17,7 @@ from .geometry import expm_twist, pose_error, pose_from_offset
 from .mi import AdaptiveGainServo, CoarseToFineServo, MIServo, mutual_information, mutual_information_256, prefilter
 from .photometric import PhotometricServo
 
-__version__ = "0.1.0"
+__version__ = _metadata.version("mivs")  # the one place it is written: pyproject.toml
 
 __all__ = [
     "CameraIntrinsics",

@@ -1,4 +1,4 @@
-"""Command line: ``mivs demo``, ``servo``, ``compare``, ``sweep``, ``navigate``, ``figures``.
+"""Command line: ``mivs demo``, ``servo``, ``compare``, ``sweep``, ``navigate``, ``figures``, ``info``.
 
 Bad arguments print one line on stderr and exit with code 2; a task that does
 not converge is a normal outcome (exit 0, ``converged: false`` in result.json).
@@ -37,15 +37,16 @@ def _out_dir(path) -> Path:
     return p
 
 
-def _progress(stream=sys.stderr, every=50):
+def _progress(stream=sys.stderr, every=50, label=""):
     tty = stream.isatty()
+    name = f"{label}: " if label else ""
 
     def report(i, et, er):
         if tty:
-            stream.write(f"\r  iteration {i:5d}: error {et * 1e3:9.4f} mm {er:8.4f} deg")
+            stream.write(f"\r  {name}iteration {i:5d}: error {et * 1e3:9.4f} mm {er:8.4f} deg")
             stream.flush()
         elif i % every == 0:
-            stream.write(f"  iteration {i:5d}: error {et * 1e3:9.4f} mm {er:8.4f} deg\n")
+            stream.write(f"  {name}iteration {i:5d}: error {et * 1e3:9.4f} mm {er:8.4f} deg\n")
 
     def done():
         if tty:
@@ -328,11 +329,13 @@ def _compare(args) -> int:
     check_task(cfg)
     out_dir = _out_dir(args.out)
     sys.stderr.write(f"mivs: comparing {', '.join(METHODS)} ({cfg.renderer}, perturbation {cfg.perturb})\n")
-    report, done = _progress()
-    try:
-        outcomes = run_comparison(cfg, progress=report)
-    finally:
-        done()
+    outcomes = []
+    for method in METHODS:  # one at a time, so that the progress line names the method running
+        report, done = _progress(label=method)
+        try:
+            outcomes += run_comparison(cfg, methods=(method,), progress=report)
+        finally:
+            done()
     write_comparison(outcomes, out_dir)
     plot_comparison(outcomes, out_dir / "comparison.png")
     print(comparison_table(outcomes), end="")
@@ -363,15 +366,44 @@ def main(argv=None) -> int:
     figures.add_argument("--from", dest="sources", nargs="*", default=[],
                          help="output folders of earlier servo, compare or sweep runs to summarise (Figs. 5, 6, 9, 11)")
     figures.add_argument("--out", default="mivs-figures")
+    sub.add_parser("info", help="version, kernel instruction-set path, rendering backend, threads")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:  # the commands and what they do
+        parser.print_help()
+        return 0
     args = parser.parse_args(argv)
     commands = {"demo": _task, "servo": _task, "compare": _compare, "sweep": _sweep, "navigate": _navigate,
-                "figures": _figures}
+                "figures": _figures, "info": _info}
     try:
         return commands[args.command](args)
     except ImportError as exc:  # MuJoCo, matplotlib or Ray missing
         return _fail(f"{str(exc).splitlines()[0]}; install them with: pip install 'mivs[sim,cluster]'")
     except (ValueError, RuntimeError) as exc:  # bad input; a GL context that cannot be made
         return _fail(str(exc).splitlines()[0])
+
+
+def _info(args) -> int:
+    """``mivs info``: what this installation runs on."""
+    import cv2
+
+    import mivs
+    from mivs import _core
+
+    try:
+        import mujoco
+
+        mujoco_version = mujoco.__version__
+    except ImportError:
+        mujoco_version = "not installed (pip install 'mivs[sim]')"
+    print(f"mivs {mivs.__version__}")
+    forced = " (forced by MIVS_KERNEL_PATH)" if os.environ.get("MIVS_KERNEL_PATH") else ""
+    print(f"kernel path: {_core.PATH}{forced}; this CPU runs {', '.join(_core.SUPPORTED)}; "
+          f"built {', '.join(_core.BUILT)}")
+    print(f"MuJoCo: {mujoco_version}, OpenGL backend MUJOCO_GL={os.environ.get('MUJOCO_GL', '')}")
+    print(f"threads: kernel 1 per call (tasks run in parallel with --workers), OpenCV {cv2.getNumThreads()}, "
+          f"CPUs {os.cpu_count()}")
+    print(f"numpy {__import__('numpy').__version__}, OpenCV {cv2.__version__}, Python {sys.version.split()[0]}")
+    return 0
 
 
 def _task(args) -> int:

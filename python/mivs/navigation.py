@@ -138,7 +138,7 @@ def run_navigation(cfg: NavigationConfig, progress=None) -> dict:
             if progress:
                 progress(k + 1, len(poses), et)
             if res.reason not in ("at rest within tolerance", "at rest outside tolerance (local optimum)",
-                                  "iteration limit"):
+                                  "within tolerance at the iteration limit", "iteration limit"):
                 break  # the gantry stopped or the law failed
     finally:
         scene.close()

@@ -65,32 +65,35 @@ def plot_history(h: dict, method: str, path) -> Path:
 
 
 def plot_comparison_summary(summary: dict, path) -> Path:
-    """Fig. 11's tables as bars, from a ``mivs compare`` summary.json."""
+    """Fig. 11's tables as bars, from a ``mivs compare`` summary.json (green: converged)."""
     plt = _pyplot()
     methods = [m for m in summary if m != "config"]
-    fig, ax = plt.subplots(1, 3, figsize=(12, 3.2), constrained_layout=True)
+    fig, ax = plt.subplots(1, 3, figsize=(13, 0.45 * len(methods) + 1.4), constrained_layout=True, sharey=True)
     for a, key, label in zip(ax, ("final_error_t_m", "path_length_m", "geodesic_integral_m2"),
                              ("final error (m)", "path length (m)", "geodesic integral (m^2)")):
         vals = [summary[m][key] for m in methods]
-        a.bar(methods, vals, color=["g" if summary[m]["converged"] else "r" for m in methods])
+        a.barh(methods, vals, color=["g" if summary[m]["converged"] else "r" for m in methods])
         a.set(title=label)
+        a.invert_yaxis()
         if key == "final_error_t_m":
-            a.set_yscale("log")
+            a.set_xscale("log")
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return Path(path)
 
 
 def plot_comparison(outcomes, path) -> Path:
-    """Fig. 11 style: 3-D camera trajectories with the straight line to the goal, and
-    the final error image of each method."""
+    """Fig. 11 style: the 3-D camera trajectories with the straight line to the goal, the
+    errors along the run, and each method's final |I - I*| (contrast x8, so that the
+    residual of a converged run shows)."""
     plt = _pyplot()
-    from .tasks import error_image
 
     n = len(outcomes)
-    fig = plt.figure(figsize=(4 + 2.6 * n, 5), constrained_layout=True)
-    grid = fig.add_gridspec(2, n + 2)
-    ax = fig.add_subplot(grid[:, :2], projection="3d")
+    cols = min(n, 3)
+    rows = -(-n // cols)
+    fig = plt.figure(figsize=(15, max(6.0, 2.2 * rows + 1.0)), constrained_layout=True)
+    grid = fig.add_gridspec(rows * 2, 2 + cols)
+    ax = fig.add_subplot(grid[:, 0], projection="3d")
     goal = outcomes[0].w_T_cd[:3, 3]
     start = outcomes[0].result.poses[0][:3, 3]
     ax.plot(*np.stack([start, goal]).T, "k--", label="straight line")
@@ -100,17 +103,24 @@ def plot_comparison(outcomes, path) -> Path:
     ax.scatter(*start, color="b", marker="o")
     ax.scatter(*goal, color="r", marker="*")
     ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title="camera trajectories")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7)
+    et_ax = fig.add_subplot(grid[:rows, 1])
+    er_ax = fig.add_subplot(grid[rows:, 1])
+    for o in outcomes:
+        et_ax.semilogy(np.maximum(o.result.errors_t, 1e-9), label=o.config.method)
+        er_ax.semilogy(np.maximum(o.result.errors_r, 1e-9), label=o.config.method)
+    et_ax.set(ylabel="translation error (m)", title="errors along the run")
+    er_ax.set(xlabel="iteration", ylabel="rotation error (deg)")
+    et_ax.legend(fontsize=7, ncol=2)
     for k, o in enumerate(outcomes):
-        a = fig.add_subplot(grid[0, 2 + k])
-        a.imshow(error_image(o.final, o.desired), cmap="gray", vmin=0, vmax=255)
+        a = fig.add_subplot(grid[2 * (k // cols):2 * (k // cols) + 2, 2 + k % cols])
+        diff = np.abs(np.asarray(o.final, float) - np.asarray(o.desired, float))
+        a.imshow(np.clip(8.0 * diff, 0, 255), cmap="magma", vmin=0, vmax=255)
         et, er = o.result.final_error
-        a.set_title(f"{o.config.method}: {et * 1e3:.2g} mm, {er:.2g} deg", fontsize=8)
+        a.set_title(f"{o.config.method} ({'converged' if o.result.converged else 'not converged'})\n"
+                    f"{et * 1e3:.3g} mm, {er:.3g} deg", fontsize=8)
         a.axis("off")
-        b = fig.add_subplot(grid[1, 2 + k])
-        b.semilogy(np.maximum(o.result.errors_t, 1e-9))
-        b.set(xlabel="iteration", ylabel="translation error (m)")
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
     return Path(path)
 

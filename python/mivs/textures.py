@@ -26,7 +26,7 @@ def load_image(path) -> np.ndarray:
     """
     p = Path(path)
     if not p.is_file():
-        raise ValueError(f"texture: no such file: {p}")
+        raise ValueError(f"texture: no such file: {p} (the shipped textures: {', '.join(TEXTURES + MULTIMODAL)})")
     img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
     if img is None:
         raise ValueError(f"texture: not a readable image file: {p}")

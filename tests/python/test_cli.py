@@ -55,6 +55,7 @@ def test_a_diverging_task_is_a_result_not_an_error(tmp_path):
         (["servo", "--start", "a b c d e f"], "start"),
         (["servo", "--texture", "/no/such/file.png", "--renderer", "planar"], "texture"),
         (["servo", "--texture", __file__, "--renderer", "planar"], "texture"),
+        (["servo", "--texture", "kitten", "--renderer", "planar"], "camera, coffee, astronaut"),
         (["servo", "--start", "5 0 0 0 0 0", "--renderer", "planar"], "not visible"),
         (["servo", "--renderer", "planar", "--perturb", "lights"], "renderer"),
         (["servo", "--max-iter", "0", "--renderer", "planar"], "max_iter"),
@@ -76,3 +77,21 @@ def test_bad_arguments_give_one_line_and_exit_code_2(args, needle, tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
     assert needle in lines[0]
+
+
+def test_mivs_alone_lists_the_commands(capsys):
+    assert main([]) == 0
+    out = capsys.readouterr().out
+    for command in ("demo", "servo", "compare", "sweep", "navigate", "figures", "info"):
+        assert command in out
+
+
+def test_info_names_the_version_and_the_kernel_path(capsys):
+    import mivs
+    from mivs import _core
+
+    assert main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert f"mivs {mivs.__version__}" in out
+    assert f"kernel path: {_core.PATH}" in out
+    assert "MUJOCO_GL=" in out and "threads:" in out

@@ -67,6 +67,7 @@ def _rss_mib():
         return int(f.read().split()[1]) * 4096 / 2**20
 
 
+@pytest.mark.soak
 def test_soak_10000_planar_iterations_do_not_grow_memory():
     """Ten tasks of 1000 iterations (render, kernel, move): the resident set after the
     second task and after the last stay within a few MiB."""
@@ -144,6 +145,24 @@ def test_the_stall_rule_leaves_converging_tasks_alone():
                      stop=StopRule(max_iter=60, tol_t=0, tol_r=0, stall_window=10, stall_progress=0.5))
     assert res.reason == "iteration limit"
     assert res.errors_t[-1] < 0.01 * res.errors_t[0]
+
+
+def test_a_run_within_tolerance_at_the_iteration_limit_says_so():
+    law = TowardGoal(DESIRED)
+
+    def move(pose, v, dt):
+        law.pose = pose @ mivs.expm_twist(v * dt)
+        return law.pose
+
+    e0 = mivs.pose_error(START, DESIRED)
+    loose = StopRule(max_iter=60, tol_t=0.01 * e0[0], tol_r=0.01 * e0[1] + 1e-9, stall_window=0,
+                     stop_on_success=False)
+    res = servo_loop(lambda pose: np.zeros((4, 4)), law, START, DESIRED, move=move, stop=loose)
+    assert res.converged and res.reason == "within tolerance at the iteration limit"
+    law.pose = START
+    strict = StopRule(max_iter=60, tol_t=1e-9, tol_r=1e-9, stall_window=0)
+    res = servo_loop(lambda pose: np.zeros((4, 4)), law, START, DESIRED, move=move, stop=strict)
+    assert not res.converged and res.reason == "iteration limit"
 
 
 @pytest.mark.parametrize(("kw", "match"), [({"stall_window": -1}, "stall_window"),
