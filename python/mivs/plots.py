@@ -84,15 +84,16 @@ def plot_comparison_summary(summary: dict, path) -> Path:
 
 def plot_comparison(outcomes, path) -> Path:
     """Fig. 11 style: the 3-D camera trajectories with the straight line to the goal, the
-    errors along the run, and each method's final |I - I*| (contrast x8, so that the
-    residual of a converged run shows)."""
+    errors along the run, the initial |I - I*| and each method's final one (contrast x8,
+    so that what is left of a converged run shows)."""
     plt = _pyplot()
 
-    n = len(outcomes)
-    cols = min(n, 3)
-    rows = -(-n // cols)
-    fig = plt.figure(figsize=(15, max(6.0, 2.2 * rows + 1.0)), constrained_layout=True)
-    grid = fig.add_gridspec(rows * 2, 2 + cols)
+    panels = [("start", outcomes[0].initial, outcomes[0].desired, None)]
+    panels += [(o.config.method, o.final, o.desired, o) for o in outcomes]
+    cols = 3
+    rows = -(-len(panels) // cols)
+    fig = plt.figure(figsize=(16, max(6.0, 2.3 * rows + 1.0)), constrained_layout=True)
+    grid = fig.add_gridspec(rows * 2, 2 + cols, width_ratios=[1.7, 1.4] + [1.0] * cols)
     ax = fig.add_subplot(grid[:, 0], projection="3d")
     goal = outcomes[0].w_T_cd[:3, 3]
     start = outcomes[0].result.poses[0][:3, 3]
@@ -112,14 +113,21 @@ def plot_comparison(outcomes, path) -> Path:
     et_ax.set(ylabel="translation error (m)", title="errors along the run")
     er_ax.set(xlabel="iteration", ylabel="rotation error (deg)")
     et_ax.legend(fontsize=7, ncol=2)
-    for k, o in enumerate(outcomes):
+    shown, image_axes = None, []
+    for k, (name, image, desired, o) in enumerate(panels):
         a = fig.add_subplot(grid[2 * (k // cols):2 * (k // cols) + 2, 2 + k % cols])
-        diff = np.abs(np.asarray(o.final, float) - np.asarray(o.desired, float))
-        a.imshow(np.clip(8.0 * diff, 0, 255), cmap="magma", vmin=0, vmax=255)
-        et, er = o.result.final_error
-        a.set_title(f"{o.config.method} ({'converged' if o.result.converged else 'not converged'})\n"
-                    f"{et * 1e3:.3g} mm, {er:.3g} deg", fontsize=8)
+        image_axes.append(a)
+        diff = np.abs(np.asarray(image, float) - np.asarray(desired, float))
+        shown = a.imshow(np.clip(8.0 * diff, 0, 255), cmap="magma", vmin=0, vmax=255)
+        if o is None:
+            et, er = outcomes[0].result.errors_t[0], outcomes[0].result.errors_r[0]
+            a.set_title(f"start: {et * 1e3:.3g} mm, {er:.3g} deg", fontsize=8)
+        else:
+            et, er = o.result.final_error
+            a.set_title(f"{name} ({'converged' if o.result.converged else 'not converged'})\n"
+                        f"{et * 1e3:.3g} mm, {er:.3g} deg", fontsize=8)
         a.axis("off")
+    fig.colorbar(shown, ax=image_axes, label="8 |I - I*|", shrink=0.6)
     fig.savefig(path, dpi=80)
     plt.close(fig)
     return Path(path)
