@@ -368,8 +368,8 @@ TEST(MutualInformation, FiniteAndExactJustBelowBinEdges) {
 // and smooth images. MI and gradient against the generic chain rule's all-positive sums:
 // here at worst 2.5e-16 (value) and 6.6e-14 relative (gradient; binary images, whose
 // gradient is zero, 2.6e-16 absolute). In 400 such images of another draw the worst was 6e-11
-// relative, from bins of rounding-level mass near the edges (1.5e-13 with the sixth
-// session's pixel-order pass).
+// relative, from bins of rounding-level mass near the edges (1.5e-13 with the
+// pixel-order pass alone).
 TEST(MutualInformation, CameraKernelMatchesTheGenericChainRuleOnHardImages) {
   std::mt19937_64 gen(5);
   std::uniform_real_distribution<double> u(0.0, 1.0);

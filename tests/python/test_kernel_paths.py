@@ -11,6 +11,7 @@ import importlib.util
 import os
 import shutil
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -110,3 +111,18 @@ def test_a_module_holds_no_instructions_of_a_wider_path(path, banned):
                           check=True).stdout
     for reg in banned:
         assert f"%{reg}" not in text, f"{path} module uses {reg} registers"
+
+
+@pytest.mark.parametrize("path", _core.SUPPORTED)
+def test_mivs_kernel_path_forces_a_path(path):
+    env = {**os.environ, "MIVS_KERNEL_PATH": path}
+    out = subprocess.run([sys.executable, "-c", "from mivs import _core; print(_core.PATH)"], env=env,
+                         capture_output=True, text=True, check=True).stdout
+    assert out.strip() == path
+
+
+def test_mivs_kernel_path_naming_no_path_is_a_clear_error():
+    env = {**os.environ, "MIVS_KERNEL_PATH": "neon9"}
+    proc = subprocess.run([sys.executable, "-c", "import mivs"], env=env, capture_output=True, text=True)
+    assert proc.returncode != 0
+    assert "MIVS_KERNEL_PATH: expected one of avx512, avx2, portable, got 'neon9'" in proc.stderr
