@@ -18,7 +18,7 @@ from mivs import _core
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=1", "UBSAN_OPTIONS": "print_stacktrace=1"}
 
-pytestmark = pytest.mark.sanitizer
+pytestmark = [pytest.mark.sanitizer, pytest.mark.xdist_group("sanitizer")]  # one build, one process
 
 
 @pytest.fixture(scope="module")
