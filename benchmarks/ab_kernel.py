@@ -15,7 +15,7 @@ new / (mean of the two olds), which the load of the moment cancels out of.
 data (about 2 MB at 320x240) stays in the L2 cache from call to call, as in a servo
 loop; with --batch 1 every call follows one of the other version and finds its
 data evicted, which measured ~3 % slower and penalises data-hungry changes
-(the figures of the README before this option were taken that way).
+(with --batch 1, the cache effects of both versions are mixed in).
 
 --old: a git revision (default HEAD); --new: a revision, or the working tree
 (default). Needs g++ and the Eigen headers (the system's, or the cmeel-eigen

@@ -6,7 +6,7 @@
 For each rz0, draws n of the grid's 9261 starts with numpy's default_rng(seed) (the same
 starts for every method), runs them with the sweep's stop rules and prints the strict
 convergence ratio with its 95 % Wilson interval beside 1.5 x the paper's Table I. This is
-how the README's `mi-hybrid` sample was run (n = 400, seed 0, 320x240, stall 300); one
+how the `mi-hybrid` sample was run (n = 400, seed 0, 320x240, stall 300); one
 JSON record per task goes to OUT/rz<rz0>.jsonl.
 """
 

@@ -941,7 +941,7 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   // its score, and add_scores sums them row by row, each pixel's gathered from
   // its place (rank). In place and gathered, not stored back in pixel order: a
   // second buffer of N values made the call's data outgrow the 2 MB L2 of the
-  // machine measured (README, kernel speed).
+  // machine measured (docs/performance.md).
   const bool grouped = Source::kRowGradient && with_gradient && !with_hessian && n_bins <= kMaxPairBins &&
                        !bins.rank.empty();
   // The Hessians keep the all-positive sums of the pixel-order pass: their first-order terms

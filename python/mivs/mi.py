@@ -193,7 +193,7 @@ class MIServo:
         the paper, off by default). With Nc = 8 Parzen bins the MI computed over
         a fixed pixel window is not stationary at I = I*: scene content entering
         and leaving the window at the image border moves its maximum away from
-        the desired pose (about 0.1 to 1 mm at 1 m here, see the README).
+        the desired pose (0.3 to 1 mm at 320x240 on the shipped textures; docs/math.md).
         Subtracting the gradient at the desired image, computed once, makes the
         desired pose the fixed point of the law.
     prefilter_sigma : float

@@ -100,7 +100,7 @@ def look_at_start(distance, position, rz_deg, target=(0.0, 0.0), w_T_cd=None) ->
 
 
 #: Start offsets of the Section V-A tasks, chosen to have the paper's initial
-#: errors with the camera looking at (or near) the target centre; see README.
+#: errors with the camera looking at (or near) the target centre (docs/results.md).
 PAPER_TASKS = {
     "nominal": look_at_start(1.0, (0.12, -0.12, 1.05), 8.0),
     "lights": look_at_start(1.0, (-0.10, 0.12, 1.06), 12.0),

@@ -9,7 +9,7 @@ from mivs.sweep import DESIRED_DISTANCE
 from mivs.tasks import PAPER_TASKS, TaskConfig, look_at_start, run_task
 
 # 1 m left and 1 m up of the desired pose, looking at the target: eq. (21) creeps
-# (0.98 m from the goal after 3000 iterations, README)
+# (measured: 0.98 m from the goal after 3000 iterations)
 DIAGONAL = look_at_start(DESIRED_DISTANCE, (-1.0, -1.0, DESIRED_DISTANCE), 0.0)
 
 
