@@ -1,6 +1,6 @@
 """Kernel timings at 320x240, single-threaded: medians and ratios (never a CI gate).
 
-    python benchmarks/bench_kernel.py [--repeat 200]
+    python benchmarks/bench_kernel.py [--repeat 200] [--path avx512|avx2|portable]
 
 Compares the C++ kernel with the vectorised NumPy transcription of the same
 equations (tests/python/reference_mi.py) on the same images.
@@ -19,11 +19,19 @@ import sys
 import time
 from pathlib import Path
 
-import cv2
-import mivs
-import numpy as np
-from mivs.sim import PlanarScene, fronto_parallel_pose
-from mivs.textures import load_texture
+PATHS = ("avx512", "avx2", "portable")
+# the kernel's instruction-set path is chosen when mivs is imported: --path first
+_pre = argparse.ArgumentParser(add_help=False)
+_pre.add_argument("--path", choices=PATHS)
+if _pre.parse_known_args()[0].path:
+    os.environ["MIVS_KERNEL_PATH"] = _pre.parse_known_args()[0].path
+
+import cv2  # noqa: E402
+import mivs  # noqa: E402
+import numpy as np  # noqa: E402
+from mivs import _core  # noqa: E402
+from mivs.sim import PlanarScene, fronto_parallel_pose  # noqa: E402
+from mivs.textures import load_texture  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "python"))
 import reference_mi  # noqa: E402
@@ -109,6 +117,7 @@ def paired_ratio(slow, fast, rounds, batch=50):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=200)
+    ap.add_argument("--path", choices=PATHS, help="the kernel's instruction-set path (default: the best this CPU runs)")
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
 
@@ -151,6 +160,7 @@ def main(argv=None):
 
     print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cpus, "
           f"Python {platform.python_version()}, numpy {np.__version__}, mivs {mivs.__version__}")
+    print(f"kernel path: {_core.PATH} (this CPU runs {', '.join(_core.SUPPORTED)})")
     print(f"images 320x240 ({servo.pixel_count} pixels used), single-threaded, median of {n} runs\n")
     print("| work | ms |\n|---|---|")
     for name, ms in rows:
