@@ -23,15 +23,15 @@ PATHS = ("avx512", "avx2", "portable")
 # the kernel's instruction-set path is chosen when mivs is imported: --path first
 _pre = argparse.ArgumentParser(add_help=False)
 _pre.add_argument("--path", choices=PATHS)
-if _pre.parse_known_args()[0].path:
-    os.environ["MIVS_KERNEL_PATH"] = _pre.parse_known_args()[0].path
+_path = _pre.parse_known_args()[0].path
+if _path:
+    os.environ["MIVS_KERNEL_PATH"] = _path
 
 import cv2  # noqa: E402
 import mivs  # noqa: E402
 import numpy as np  # noqa: E402
+from kernel_images import kernel_images  # noqa: E402
 from mivs import _core  # noqa: E402
-from mivs.sim import PlanarScene, fronto_parallel_pose  # noqa: E402
-from mivs.textures import load_texture  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "python"))
 import reference_mi  # noqa: E402
@@ -121,11 +121,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
 
-    camera = mivs.CameraIntrinsics.from_fovy(60.0, 320, 240)
-    scene = PlanarScene(load_texture("camera"), 2.4, camera)
-    w_T_cd = fronto_parallel_pose(1.0)
-    ref = scene.render(w_T_cd)
-    img = scene.render(mivs.pose_from_offset(w_T_cd, [0.03, -0.02, 0.02, 2.0, -1.0, 3.0]))
+    camera, scene, w_T_cd, ref, img = kernel_images()
     servo = mivs.MIServo(ref, camera)
     photo = mivs.PhotometricServo(ref, camera)
     kernel = servo._kernel  # the C++ object, on the prefiltered image

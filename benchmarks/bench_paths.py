@@ -15,7 +15,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import importlib
 import importlib.util
 import platform
 import statistics
@@ -25,9 +24,8 @@ from pathlib import Path
 import cv2
 import mivs
 import numpy as np
+from kernel_images import kernel_images
 from mivs import _core
-from mivs.sim import PlanarScene, fronto_parallel_pose
-from mivs.textures import load_texture
 
 
 def _cpu() -> str:
@@ -59,14 +57,11 @@ def main(argv=None):
     ap.add_argument("--extra", default=None, help="a folder with the _core_<path> modules of another build")
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
-    camera = mivs.CameraIntrinsics.from_fovy(60.0, 320, 240)
-    scene = PlanarScene(load_texture("camera"), 2.4, camera)
-    w_T_cd = fronto_parallel_pose(1.0)
-    ref = mivs.prefilter(scene.render(w_T_cd))
-    img = mivs.prefilter(scene.render(mivs.pose_from_offset(w_T_cd, [0.03, -0.02, 0.02, 2.0, -1.0, 3.0])))
+    camera, _, _, ref, img = kernel_images()
+    ref, img = mivs.prefilter(ref), mivs.prefilter(img)
     cam = {"px": camera.px, "py": camera.py, "u0": camera.u0, "v0": camera.v0, "depth": 1.0}
 
-    modules = {p: importlib.import_module(f"mivs._core_{p}") for p in _core.SUPPORTED}
+    modules = {p: _core.load(p) for p in _core.SUPPORTED}
     if args.extra:
         modules.update(_extra_modules(args.extra))
     work = {}

@@ -271,7 +271,10 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
         if still >= stop.patience:
             ok = stop.success(*res.final_error)
             return finish("at rest within tolerance" if ok else "at rest outside tolerance (local optimum)")
-    return finish("within tolerance at the iteration limit" if stop.success(*res.final_error) else "iteration limit")
+    res = finish("iteration limit")
+    if res.converged:
+        res.reason = "within tolerance at the iteration limit"
+    return res
 
 
 def trajectory_metrics(positions, goal) -> tuple[float, float]:

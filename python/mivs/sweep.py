@@ -93,12 +93,13 @@ def run_order(tasks: list[dict], seed: int) -> list[dict]:
     """The order a sweep runs its tasks in: each rz0's tasks in a seeded random order,
     the rz0 values taken in turn. Outcomes do not depend on it; it makes the tasks done
     when a sweep is stopped early a uniform random subsample of the grid at every rz0."""
+    rz_values = sorted({t["rz0"] for t in tasks})
     rank = {}
-    for rz in sorted({t["rz0"] for t in tasks}):
+    for rz in rz_values:
         ids = [t["id"] for t in tasks if t["rz0"] == rz]
         perm = np.random.default_rng(int(seed)).permutation(len(ids))
         rank.update({tid: int(r) for tid, r in zip(ids, perm)})
-    rz_index = {rz: i for i, rz in enumerate(sorted({t["rz0"] for t in tasks}))}
+    rz_index = {rz: i for i, rz in enumerate(rz_values)}
     return sorted(tasks, key=lambda t: (rank[t["id"]], rz_index[t["rz0"]]))
 
 

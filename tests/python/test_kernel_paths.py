@@ -6,7 +6,6 @@ differs is only where a path uses FMA intrinsics: results agree to 1e-12 (relati
 below the 1e-10 the kernel is held to against the NumPy oracle.
 """
 
-import importlib
 import importlib.util
 import os
 import shutil
@@ -22,10 +21,6 @@ from mivs import _core
 PATH_RTOL = 1e-12
 
 FAST = [p for p in _core.SUPPORTED if p != "portable"]
-
-
-def _module(path):
-    return importlib.import_module(f"mivs._core_{path}")
 
 
 def _close(a, b, rtol=PATH_RTOL):
@@ -66,8 +61,8 @@ def test_mi_kernel_equals_the_portable_path(rng, path, bins, with_mask):
     depth_map = 1.0 + 0.3 * smooth_random_image(rng, ref.shape, sigma=8.0) / 255.0
     cam = {"px": 150.0, "py": 150.0, "u0": 79.5, "v0": 59.5, "depth": 1.0, "bins": bins, "border": 2}
     for extra in ({}, {"depth_map": depth_map}):
-        fast = _module(path).MIKernel(ref, mask, **cam, **extra)
-        slow = _module("portable").MIKernel(ref, mask, **cam, **extra)
+        fast = _core.load(path).MIKernel(ref, mask, **cam, **extra)
+        slow = _core.load("portable").MIKernel(ref, mask, **cam, **extra)
         _close(fast.value(img), slow.value(img))
         for kind in ("none", "full", "approx"):
             f, s = fast.derivatives(img, kind=kind), slow.derivatives(img, kind=kind)
@@ -81,7 +76,7 @@ def test_mi_kernel_equals_the_portable_path(rng, path, bins, with_mask):
 @pytest.mark.parametrize("path", FAST)
 def test_generic_terms_and_photometric_kernel_equal_the_portable_path(rng, path):
     ref, img = _images(rng, (60, 80))
-    fast, slow = _module(path), _module("portable")
+    fast, slow = _core.load(path), _core.load("portable")
     n = ref.size
     J = rng.normal(size=(n, 6))
     d2 = rng.normal(size=(n, 6, 6))

@@ -1,7 +1,6 @@
 """The committed type stubs name exactly what the extension exports."""
 
 import ast
-import importlib
 from pathlib import Path
 
 import mivs
@@ -24,7 +23,7 @@ def test_stub_names_equal_the_module_names():
 
 @pytest.mark.parametrize("path", _core.SUPPORTED)  # a module of another CPU is never imported
 def test_every_compiled_path_exports_the_same_names(path):
-    module = importlib.import_module(f"mivs._core_{path}")
+    module = _core.load(path)
     assert {n for n in dir(module) if not n.startswith("_")} == {
         n for n in dir(_core.load("portable")) if not n.startswith("_")}
     assert module.kernel_path == path
