@@ -44,7 +44,7 @@ endif()
 # allocation of Eigen's types, so every object uses 64 bytes, AVX-512's.
 add_compile_definitions(EIGEN_MAX_ALIGN_BYTES=64 EIGEN_MAX_STATIC_ALIGN_BYTES=64)
 set(MIVS_KERNEL_SOURCES cpp/src/histogram.cpp cpp/src/mutual_information.cpp cpp/src/photometric.cpp
-                        cpp/src/pixel_set.cpp cpp/src/validate.cpp)
+                        cpp/src/pixel_set.cpp cpp/src/validate.cpp cpp/src/warped_mi.cpp)
 set(MIVS_PATHS portable)
 set(MIVS_FLAGS_portable "")
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
@@ -103,7 +103,8 @@ if(MIVS_PYTHON)
       cpp/bindings/bind_bspline.cpp
       cpp/bindings/bind_mi.cpp
       cpp/bindings/bind_photometric.cpp
-      cpp/bindings/bind_interaction.cpp)
+      cpp/bindings/bind_interaction.cpp
+      cpp/bindings/bind_warped.cpp)
     target_link_libraries(mivs_bindings PRIVATE pybind11::module Eigen3::Eigen)
     target_include_directories(mivs_bindings PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
     target_compile_options(mivs_bindings PRIVATE -Wall -Wextra $<$<BOOL:${MIVS_WERROR}>:-Werror>)

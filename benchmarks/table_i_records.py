@@ -33,7 +33,7 @@ def main(argv=None):
           "geodesic integral m^2 (paper) |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
-        near = round(r["convergence_near_pct"] * r["near_tasks"] / 100)
+        near = round(r["convergence_near_pct"] * r["near_tasks"] / 100) if r["near_tasks"] else 0
         print(f"| {r['rz0_deg']:g} | {r['tasks']} | {r['convergence_pct']:.1f} ({r['paper_convergence_pct']}) | "
               f"{r['convergence_ci_low_pct']:.1f}-{r['convergence_ci_high_pct']:.1f} | {near} of {r['near_tasks']} | "
               f"{r['path_length_m']:.2f} ({r['paper_path_length_m']}) | {r['geodesic_integral_m2']:.3f} "

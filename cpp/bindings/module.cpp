@@ -15,6 +15,7 @@ void bind_bspline(py::module_& m);
 void bind_mi(py::module_& m);
 void bind_photometric(py::module_& m);
 void bind_interaction(py::module_& m);
+void bind_warped(py::module_& m);
 
 namespace {
 
@@ -43,6 +44,7 @@ PYBIND11_MODULE(MIVS_MODULE, m) {
   bind_mi(m);
   bind_photometric(m);
   bind_interaction(m);
+  bind_warped(m);
   m.def(
       "check_intensities",
       [](const mivs::ImageRef& image, const std::string& name) { mivs::check_intensities(image, name.c_str()); },

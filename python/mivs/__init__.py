@@ -14,6 +14,7 @@ _os.environ.setdefault("MUJOCO_GL", "egl")
 from . import _core  # noqa: E402
 from .camera import CameraIntrinsics  # noqa: E402
 from .geometry import expm_twist, pose_error, pose_from_offset
+from .global_mi import GlobalMIServo
 from .mi import AdaptiveGainServo, CoarseToFineServo, MIServo, mutual_information, mutual_information_256, prefilter
 from .photometric import PhotometricServo
 
@@ -23,6 +24,7 @@ __all__ = [
     "CameraIntrinsics",
     "AdaptiveGainServo",
     "CoarseToFineServo",
+    "GlobalMIServo",
     "MIServo",
     "PhotometricServo",
     "__version__",

@@ -62,9 +62,13 @@ def _add_task_arguments(p: argparse.ArgumentParser, *, demo: bool) -> None:
         p.add_argument("--method", choices=METHODS, default="mi",
                        help="mi (eq. 21 of the paper, with the choices of mivs; --as-printed: as printed), ssd, "
                             "sift, hybrid; ours: mi-depth (per-pixel depth at the desired pose), mi-adapt "
-                            "(adaptive gain), mi-hybrid (SIFT with simulated oblique views, then MI)")
+                            "(adaptive gain), mi-hybrid (SIFT with simulated oblique views, then MI), mi-global "
+                            "(a global MI search over camera poses, then MI; no features)")
         p.add_argument("--texture", default="coffee",
                        help="image file, or a shipped texture: camera, coffee, astronaut (default coffee)")
+        p.add_argument("--reference-texture", default=None, metavar="TEXTURE",
+                       help="render the desired image from this texture instead (a multimodal task, e.g. "
+                            "--reference-texture map_mediterranean --texture satellite_mediterranean)")
         p.add_argument("--start", default=None,
                        help="initial pose from the desired one, camera frame: 'tx ty tz rx ry rz' (m, deg); "
                             "default: the paper's nominal task")
@@ -354,11 +358,13 @@ def main(argv=None) -> int:
     _add_compare_arguments(compare)
     sweep = sub.add_parser("sweep", help="the convergence study of Section VI-A (Table I, Fig. 9)")
     _add_sweep_arguments(sweep)
+    from .navigation import NAVIGATION_METHODS
+
     nav = sub.add_parser("navigate", help="learn a path over a map, replay it over a satellite image (Fig. 8)")
     nav.add_argument("--learn-texture", default="map_mediterranean")
     nav.add_argument("--texture", default="satellite_mediterranean")
     nav.add_argument("--path", default="line", help="line, square, circle, or a file of 'x y' lines (m)")
-    nav.add_argument("--method", choices=("mi", "ssd"), default="mi")
+    nav.add_argument("--method", choices=NAVIGATION_METHODS, default="mi")
     nav.add_argument("--renderer", choices=("planar", "mujoco"), default="planar")
     nav.add_argument("--out", default="mivs-navigate")
     figures = sub.add_parser("figures", help="the cost-function figures (Figs. 2, 4, Appendix)")
@@ -413,7 +419,7 @@ def _task(args) -> int:
     if args.command == "demo":
         cfg = TaskConfig(renderer=args.renderer, max_iter=args.max_iter)
     else:
-        cfg = TaskConfig(method=args.method, texture=args.texture,
+        cfg = TaskConfig(method=args.method, texture=args.texture, reference_texture=args.reference_texture,
                          start=args.start if args.start is not None else PAPER_TASKS["nominal"],
                          scene=args.scene, perturb=args.perturb, renderer=args.renderer,
                          max_iter=args.max_iter, gain=args.gain, debias=args.debias, seed=args.seed,

@@ -19,6 +19,7 @@ import numpy as np
 from ._validate import as_choice, as_positive
 from .camera import CameraIntrinsics
 from .geometry import pose_error
+from .global_mi import GlobalMIServo
 from .mi import MIServo
 from .photometric import PhotometricServo
 from .servo import StopRule, servo_loop
@@ -28,6 +29,7 @@ from .tasks import TaskConfig, task_scene
 __all__ = ["NavigationConfig", "learn_path", "path_positions", "run_navigation"]
 
 PATHS = ("line", "square", "circle")
+NAVIGATION_METHODS = ("mi", "ssd", "mi-global")
 
 
 @dataclass
@@ -35,7 +37,7 @@ class NavigationConfig:
     learn_texture: object = "map_mediterranean"
     texture: object = "satellite_mediterranean"
     path: str = "line"  # line | square | circle | a file of "x y" lines (m)
-    method: str = "mi"  # mi | ssd
+    method: str = "mi"  # mi | ssd | mi-global (the global MI search at the first reference, then mi)
     renderer: str = "planar"
     width_m: float = 2.4
     height: float = 1.0  # flight height above the surface (m)
@@ -110,7 +112,7 @@ def learn_path(cfg: NavigationConfig, camera: CameraIntrinsics):
 def run_navigation(cfg: NavigationConfig, progress=None) -> dict:
     """Learns the path on one texture and replays it on the other; a JSON-ready summary
     with ``"trajectory"`` (camera centres) and per-reference records."""
-    as_choice(cfg.method, "method", ("mi", "ssd"))
+    as_choice(cfg.method, "method", NAVIGATION_METHODS)
     as_choice(cfg.renderer, "renderer", ("planar", "mujoco"))
     camera = CameraIntrinsics.from_fovy(60.0, 320, 240)
     poses, refs = learn_path(cfg, camera)
@@ -121,8 +123,12 @@ def run_navigation(cfg: NavigationConfig, progress=None) -> dict:
         trajectory.append(pose[:3, 3].copy())
         for k, (goal, ref) in enumerate(zip(poses, refs)):
             last = k == len(poses) - 1
-            law = (MIServo(ref, camera, depth=cfg.height, bins=cfg.bins, gain=cfg.gain) if cfg.method == "mi"
-                   else PhotometricServo(ref, camera, depth=cfg.height, gain=cfg.gain))
+            if cfg.method == "ssd":
+                law = PhotometricServo(ref, camera, depth=cfg.height, gain=cfg.gain)
+            else:
+                law = MIServo(ref, camera, depth=cfg.height, bins=cfg.bins, gain=cfg.gain)
+                if cfg.method == "mi-global" and k == 0:  # where the camera may start anywhere
+                    law = GlobalMIServo(ref, camera, depth=cfg.height, gain=cfg.gain, fine=law, dt=cfg.dt)
             stop = StopRule(max_iter=cfg.max_iter_last if last else cfg.max_iter_per_reference, tol_t=0.0,
                             tol_r=0.0, stop_on_success=False, rest_t=cfg.rest_t, rest_r=cfg.rest_r,
                             patience=cfg.patience)

@@ -19,6 +19,7 @@ from ._validate import as_bins, as_choice, as_positive
 from .baselines import SIMULATED_CONTRAST, SIMULATED_TILTS, HybridServo, SiftServo
 from .camera import CameraIntrinsics
 from .geometry import expm_twist, pose_error, pose_from_offset
+from .global_mi import GlobalMIServo
 from .mi import AdaptiveGainServo, CoarseToFineServo, MIServo, coarse_to_fine_sigmas
 from .photometric import PhotometricServo
 from .servo import Safety, ServoResult, StopRule, TaskStopped, servo_loop, trajectory_metrics
@@ -28,7 +29,7 @@ from .textures import MULTIMODAL, TEXTURES, load_image, load_texture
 
 __all__ = ["METHODS", "PAPER_TASKS", "RENDERERS", "TaskConfig", "TaskOutcome", "check_task", "parse_start", "run_task"]
 
-METHODS = ("mi", "ssd", "sift", "hybrid", "mi-depth", "mi-adapt", "mi-hybrid")
+METHODS = ("mi", "ssd", "sift", "hybrid", "mi-depth", "mi-adapt", "mi-hybrid", "mi-global")
 #: The options of the ``ssd`` law (``as_printed``: none, [CM11]): ViSP's 10-pixel border and its
 #: damping 0.01 for 90 iterations then 1e-4, and the 5x5 prefilter in place of its 7-tap
 #: derivative filter (both smooth the image gradients; measured in docs/results.md).
@@ -116,6 +117,9 @@ class TaskConfig:
 
     method: str = "mi"
     texture: object = "coffee"  # a shipped texture name, an image path, or an array
+    # the texture the desired image is rendered from, on the same plane at the desired pose (a
+    # multimodal task: a map as the reference, a satellite image as the scene); None: ``texture``
+    reference_texture: object = None
     start: tuple = PAPER_TASKS["nominal"]
     scene: str = "plane"
     perturb: str = "none"
@@ -170,19 +174,28 @@ class TaskConfig:
         return self
 
     def texture_image(self) -> np.ndarray:
-        if isinstance(self.texture, np.ndarray):
-            return self.texture
-        p = Path(str(self.texture))
-        if not p.exists() and str(self.texture) in TEXTURES + MULTIMODAL:
-            return load_texture(str(self.texture))
-        return load_image(p)
+        return _texture_array(self.texture, "texture")
+
+    def reference_texture_image(self) -> np.ndarray | None:
+        return None if self.reference_texture is None else _texture_array(self.reference_texture, "reference_texture")
 
     def describe(self) -> dict:
         d = asdict(self)
-        d["texture"] = "<array>" if isinstance(self.texture, np.ndarray) else str(self.texture)
+        for key in ("texture", "reference_texture"):
+            value = getattr(self, key)
+            d[key] = "<array>" if isinstance(value, np.ndarray) else None if value is None else str(value)
         d["start"] = list(self.start)
         d["size"] = list(self.size)
         return d
+
+
+def _texture_array(texture, name: str) -> np.ndarray:
+    if isinstance(texture, np.ndarray):
+        return texture
+    p = Path(str(texture))
+    if not p.exists() and str(texture) in TEXTURES + MULTIMODAL:
+        return load_texture(str(texture))
+    return load_image(p, name)
 
 
 @dataclass
@@ -313,10 +326,19 @@ def _constant_depth(cfg: TaskConfig) -> float:
     return cfg.distance / math.cos(math.radians(cfg.tilt))
 
 
+#: Histogram bins of the MI law when the reference comes from another texture (as navigation).
+MULTIMODAL_BINS = 16
+
+
 def mi_law(cfg: TaskConfig, reference, camera, depth=None):
     """The MI law of the task's MI methods: ``CoarseToFineServo`` (eq. 21 with the choices
-    of mivs), or with ``as_printed`` the paper's single-level ``MIServo``."""
+    of mivs), or with ``as_printed`` the paper's single-level ``MIServo``. Across modalities
+    (``reference_texture``), one level at the paper's prefilter with MULTIMODAL_BINS bins,
+    regulating L_MI itself, under the adaptive gain of ``mi-adapt`` (docs/math.md)."""
     depth = _constant_depth(cfg) if depth is None else depth
+    if cfg.reference_texture is not None and not cfg.as_printed:
+        return AdaptiveGainServo(MIServo(reference, camera, depth=depth, bins=MULTIMODAL_BINS, gain=cfg.gain,
+                                         debias=bool(cfg.debias), **cfg.law_options))
     if cfg.as_printed:
         return MIServo(reference, camera, depth=depth, bins=cfg.bins, gain=cfg.gain, debias=bool(cfg.debias),
                        **cfg.law_options)
@@ -328,13 +350,19 @@ def mi_law(cfg: TaskConfig, reference, camera, depth=None):
 def _law(cfg: TaskConfig, reference, camera, depth_map=None):
     if cfg.method in ("mi", "mi-depth", "mi-adapt"):
         law = mi_law(cfg, reference, camera, depth_map if cfg.method == "mi-depth" else None)
-        if cfg.method == "mi-adapt":
+        if cfg.method == "mi-adapt" and not isinstance(law, AdaptiveGainServo):  # multimodal: adaptive already
             law = AdaptiveGainServo(law)
         return law, law.mutual_information, _mi_collapse(law)
     if cfg.method == "ssd":
         law = PhotometricServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, mu=cfg.mu,
                                **({} if cfg.as_printed else SSD_CHOICES))
         return law, law.cost, None
+    if cfg.method == "mi-global":
+        law = GlobalMIServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, bins=cfg.bins,
+                            fine=mi_law(cfg, reference, camera), dt=cfg.dt, max_linear=cfg.max_linear,
+                            max_angular=cfg.max_angular)
+        collapse = _mi_collapse(law.fine)
+        return law, law.cost, lambda image, v, mi: None if law.switch_iteration is None else collapse(image, v, mi)
     if cfg.method == "sift":
         law = SiftServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain)
         return law, law.cost, None
@@ -370,6 +398,7 @@ def _filled(depth: np.ndarray) -> np.ndarray:
 def _prepare(cfg: TaskConfig):
     cfg.validate()
     texture = cfg.texture_image()
+    cfg.reference_texture_image()  # an unreadable reference texture is refused before the task starts
     camera = CameraIntrinsics.from_fovy(cfg.fovy, *cfg.size)
     w_T_cd = desired_pose(cfg.distance, cfg.tilt, cfg.scene)
     w_T_c0 = pose_from_offset(w_T_cd, cfg.start)
@@ -377,6 +406,18 @@ def _prepare(cfg: TaskConfig):
     if visible == 0.0:
         raise ValueError("start: the desired view is not visible at all from this start pose")
     return texture, camera, w_T_cd, w_T_c0, visible
+
+
+def _desired_image(cfg: TaskConfig, sim, camera, w_T_cd) -> np.ndarray:
+    """The desired image: the task's scene at w_T_cd, or with ``reference_texture`` that
+    texture in its place (the same renderer, plane and background rule)."""
+    if cfg.reference_texture is None:
+        return sim.reference(w_T_cd)
+    other = task_scene(cfg, cfg.reference_texture_image(), camera)
+    try:
+        return other.reference(w_T_cd)
+    finally:
+        other.close()
 
 
 def check_task(cfg: TaskConfig) -> None:
@@ -396,7 +437,7 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
     texture, camera, w_T_cd, w_T_c0, visible = _prepare(cfg)
     sim = task_scene(cfg, texture, camera)
     try:
-        desired = sim.reference(w_T_cd)
+        desired = _desired_image(cfg, sim, camera, w_T_cd)
         depth_map = _filled(sim.depth(w_T_cd)) if cfg.method == "mi-depth" else None
         law, cost, check = _law(cfg, desired, camera, depth_map)
         pose0 = sim.start(w_T_c0)
@@ -421,6 +462,10 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
         if getattr(law, "switch_iteration", None) is not None:
             res.events["switch_iteration"] = law.switch_iteration
             res.events["switch_reason"] = law.switch_reason
+        if isinstance(law, GlobalMIServo):
+            res.events["global_search_s"] = law.registration_s
+            res.events["global_search_evaluations"] = law.registration_evaluations
+            res.events["mi_evaluations"] = law.evaluations
         if getattr(law, "switch_iterations", None):
             res.events["switch_iterations"] = list(law.switch_iterations)
             res.events["switch_rules"] = list(law.switch_rules)

@@ -16,8 +16,9 @@ TEXTURES = ("camera", "coffee", "astronaut")
 MULTIMODAL = ("map_mediterranean", "satellite_mediterranean")
 
 
-def load_image(path) -> np.ndarray:
-    """A grey-level uint8 image from a file (colour images are converted).
+def load_image(path, name: str = "texture") -> np.ndarray:
+    """A grey-level uint8 image from a file (colour images are converted); ``name`` is the
+    argument the errors name.
 
     Raises
     ------
@@ -26,10 +27,10 @@ def load_image(path) -> np.ndarray:
     """
     p = Path(path)
     if not p.is_file():
-        raise ValueError(f"texture: no such file: {p} (the shipped textures: {', '.join(TEXTURES + MULTIMODAL)})")
+        raise ValueError(f"{name}: no such file: {p} (the shipped textures: {', '.join(TEXTURES + MULTIMODAL)})")
     img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
     if img is None:
-        raise ValueError(f"texture: not a readable image file: {p}")
+        raise ValueError(f"{name}: not a readable image file: {p}")
     return img
 
 

@@ -54,6 +54,7 @@ def test_a_diverging_task_is_a_result_not_an_error(tmp_path):
         (["servo", "--start", "1 2 3"], "start"),
         (["servo", "--start", "a b c d e f"], "start"),
         (["servo", "--texture", "/no/such/file.png", "--renderer", "planar"], "texture"),
+        (["servo", "--reference-texture", "/no/map.png", "--renderer", "planar"], "reference_texture: no such file"),
         (["servo", "--texture", __file__, "--renderer", "planar"], "texture"),
         (["servo", "--texture", "kitten", "--renderer", "planar"], "camera, coffee, astronaut"),
         (["servo", "--start", "5 0 0 0 0 0", "--renderer", "planar"], "not visible"),

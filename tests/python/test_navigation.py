@@ -47,3 +47,9 @@ def test_navigation_on_the_mujoco_gantry():
     pytest.importorskip("mujoco")
     s = run_navigation(NavigationConfig(path="line", renderer="mujoco"))
     assert s["converged"] and s["mean_path_distance_m"] < 0.05
+
+
+def test_mi_global_registers_the_first_reference_then_follows_the_path():
+    out = run_navigation(NavigationConfig(path="line", size=0.2, method="mi-global"))
+    assert out["converged"] and out["completed_references"] == out["references"] == 5
+    assert out["max_path_distance_m"] < 0.05
