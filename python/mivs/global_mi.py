@@ -115,6 +115,18 @@ def plane_homography(cd_T_c: np.ndarray, depth: float, k_ref: np.ndarray, k_img:
     return k_img @ m @ np.linalg.inv(k_ref)
 
 
+#: The search's objectives, of (MI, overlap, H(Iw), H(I*)) per candidate (docs/math.md: the
+#: default by measurement).
+OBJECTIVES = {
+    "mi*sqrt(overlap)": lambda mi, ov, hi, hr: mi * np.sqrt(ov),
+    "mi": lambda mi, ov, hi, hr: mi,
+    "mi*overlap": lambda mi, ov, hi, hr: mi * ov,
+    "nmi": lambda mi, ov, hi, hr: (hi + hr) / (hi + hr - mi),
+    "ecc": lambda mi, ov, hi, hr: 2 * mi / (hi + hr),
+    "ecc*sqrt(overlap)": lambda mi, ov, hi, hr: 2 * mi / (hi + hr) * np.sqrt(ov),
+}
+
+
 @dataclass(frozen=True)
 class GlobalSearch:
     """The candidate grid and the pattern search of GlobalMIServo.
@@ -135,9 +147,18 @@ class GlobalSearch:
     min_overlap: float = 0.3  # candidates seeing less of the reference are not scored
     shift_step: float = 1.5  # coarse pixels between the view points of the shift grid
     shift_extent: float = 0.75
-    objective: str = "mi*sqrt(overlap)"  # or "mi", "mi*overlap", "nmi", "ecc", "ecc*sqrt(overlap)"
+    objective: str = "mi*sqrt(overlap)"  # a key of OBJECTIVES
     bins: int = 16  # histogram bins of the search (the law of the last stage has its own)
     first_keep: int = 256  # grid candidates the first refinement stage keeps
+
+    def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective: expected one of {', '.join(OBJECTIVES)}, got {self.objective!r}")
+        as_bins(self.bins)
+        for name in ("max_tilt", "tilt_step", "roll_step", "shift_step", "shift_extent", "view_extent"):
+            as_positive(getattr(self, name), name)
+        if not self.distances or any(not (np.isfinite(d) and d > 0) for d in self.distances):
+            raise ValueError(f"distances: expected positive factors of the depth, got {self.distances}")
 
     def grid(self, depth: float, half_width: float, half_height: float) -> np.ndarray:
         """The candidates (n, 6): the wide grid (every tilt, a few view points) and the
@@ -250,7 +271,8 @@ class GlobalMIServo:
     # -- registration -------------------------------------------------------------------------------
 
     def scores(self, image: np.ndarray, params: np.ndarray, width: int) -> np.ndarray:
-        """Objective of each candidate: MI x overlap at the level of reference width ``width``."""
+        """The search's objective (``GlobalSearch.objective``) of each candidate at the level of
+        reference width ``width``; -inf below ``min_overlap``."""
         ref, k_ref = self._levels[width]
         img = _area(image, 2 * width) if 2 * width < image.shape[1] else image.astype(np.float64)
         k_img = _scaled(self.camera, image.shape[1] / img.shape[1])
@@ -258,9 +280,7 @@ class GlobalMIServo:
         mi, overlap, h_img, h_ref = _core.warped_mutual_information(img, ref, hs, bins=self.search.bins)
         self.evaluations += len(params)
         with np.errstate(divide="ignore", invalid="ignore"):
-            value = {"mi*overlap": mi * overlap, "mi": mi, "mi*sqrt(overlap)": mi * np.sqrt(overlap),
-                     "nmi": (h_img + h_ref) / (h_img + h_ref - mi), "ecc": 2 * mi / (h_img + h_ref),
-                     "ecc*sqrt(overlap)": 2 * mi / (h_img + h_ref) * np.sqrt(overlap)}[self.search.objective]
+            value = OBJECTIVES[self.search.objective](mi, overlap, h_img, h_ref)
         return np.where((overlap >= self.search.min_overlap) & np.isfinite(value), value, -np.inf)
 
     def refine(self, image: np.ndarray, starts: np.ndarray, width: int, steps, rounds: int):

@@ -9,7 +9,7 @@ from conftest import smooth_random_image, texture
 from mivs import _core
 from mivs.camera import CameraIntrinsics
 from mivs.geometry import pose_error, pose_from_offset
-from mivs.global_mi import GlobalMIServo, candidate_pose, candidate_poses, parameters_of, plane_homography
+from mivs.global_mi import GlobalMIServo, GlobalSearch, candidate_pose, candidate_poses, parameters_of, plane_homography
 from mivs.reach import REACH_STARTS, run_case
 from mivs.sim.planar import PlanarScene, fronto_parallel_pose
 from mivs.tasks import TaskConfig, check_task, run_task
@@ -220,3 +220,10 @@ def test_the_reference_texture_renders_the_desired_image():
     assert out.summary["config"]["reference_texture"] == "map_mediterranean"
     with pytest.raises(ValueError, match="reference_texture: no such file"):
         check_task(TaskConfig(reference_texture="no/such/map.png"))
+
+
+@pytest.mark.parametrize(("options", "match"), [({"objective": "ssd"}, "objective"), ({"bins": 2}, "bins"),
+                                                ({"roll_step": 0.0}, "roll_step"), ({"distances": ()}, "distances")])
+def test_bad_search_options_are_refused(options, match):
+    with pytest.raises(ValueError, match=match):
+        GlobalSearch(**options)
