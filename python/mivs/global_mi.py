@@ -197,6 +197,21 @@ def _area(image: np.ndarray, width: int) -> np.ndarray:
     return cv2.resize(image, size, interpolation=cv2.INTER_AREA).astype(np.float64)
 
 
+class _ImageLevels:
+    """One current image at the widths the search reads it (area-downsampled, or itself
+    where it is not wider), each with its K, made once per image and width."""
+
+    def __init__(self, image: np.ndarray, camera: CameraIntrinsics) -> None:
+        self.image, self.camera, self._at = image, camera, {}
+
+    def at(self, width: int) -> tuple[np.ndarray, np.ndarray]:
+        if width not in self._at:
+            full = self.image.shape[1]
+            img = _area(self.image, width) if width < full else self.image.astype(np.float64)
+            self._at[width] = (img, _scaled(self.camera, full / img.shape[1]))
+        return self._at[width]
+
+
 class GlobalMIServo:
     """``mi-global``: global MI registration, a position-based approach, then eq. (21).
 
@@ -270,12 +285,11 @@ class GlobalMIServo:
 
     # -- registration -------------------------------------------------------------------------------
 
-    def scores(self, image: np.ndarray, params: np.ndarray, width: int) -> np.ndarray:
+    def _scores(self, image: _ImageLevels, params: np.ndarray, width: int) -> np.ndarray:
         """The search's objective (``GlobalSearch.objective``) of each candidate at the level of
         reference width ``width``; -inf below ``min_overlap``."""
         ref, k_ref = self._levels[width]
-        img = _area(image, 2 * width) if 2 * width < image.shape[1] else image.astype(np.float64)
-        k_img = _scaled(self.camera, image.shape[1] / img.shape[1])
+        img, k_img = image.at(2 * width)
         hs = plane_homography(candidate_poses(params, self.depth), self.depth, k_ref, k_img)
         mi, overlap, h_img, h_ref = _core.warped_mutual_information(img, ref, hs, bins=self.search.bins)
         self.evaluations += len(params)
@@ -283,17 +297,17 @@ class GlobalMIServo:
             value = OBJECTIVES[self.search.objective](mi, overlap, h_img, h_ref)
         return np.where((overlap >= self.search.min_overlap) & np.isfinite(value), value, -np.inf)
 
-    def refine(self, image: np.ndarray, starts: np.ndarray, width: int, steps, rounds: int):
+    def _refine(self, image: _ImageLevels, starts: np.ndarray, width: int, steps, rounds: int):
         """Pattern search from each row of ``starts`` (m, 6), all in one kernel call per round:
         +-step on each parameter, the best move taken where it improves, the steps of a
         start halved where none does. Returns (parameters (m, 6), scores (m,))."""
         p = np.array(starts, dtype=float).reshape(-1, 6)
         step = np.tile(np.asarray(steps, dtype=float), (len(p), 1))
-        best = self.scores(image, p, width)
+        best = self._scores(image, p, width)
         moves = np.concatenate([np.eye(6), -np.eye(6)])
         for _ in range(int(rounds)):
             trial = p[:, None, :] + moves[None] * step[:, None, :]
-            s = self.scores(image, trial.reshape(-1, 6), width).reshape(len(p), 12)
+            s = self._scores(image, trial.reshape(-1, 6), width).reshape(len(p), 12)
             i = np.argmax(s, axis=1)
             top = s[np.arange(len(p)), i]
             better = top > best
@@ -311,11 +325,12 @@ class GlobalMIServo:
         """The global search: the candidate grid at the coarse level, then successive
         halving: the best candidates refined a few rounds, the best of those further, at
         finer levels. Returns the estimated cd_T_c, or None if no candidate overlaps."""
+        image = _ImageLevels(image, self.camera)
         h, w = self.reference.shape
         half_w, half_h = self.depth * (w / 2) / self.camera.px, self.depth * (h / 2) / self.camera.py
         coarse, track = self.search.coarse_width, self.track_width
         p = self.search.grid(self.depth, half_w, half_h)
-        s = self.scores(image, p, coarse)
+        s = self._scores(image, p, coarse)
         wide = np.array([0.1 * self.depth, 0.1 * self.depth, 0.15, math.radians(8), math.radians(8),
                          math.radians(8)])
         fine = np.array([0.01 * self.depth, 0.01 * self.depth, 0.01, 0.005, 0.005, 0.005])
@@ -327,7 +342,7 @@ class GlobalMIServo:
                 return None
             if width == 160:  # the last stage weighs the best candidates against not moving at all
                 p = np.concatenate([p, stay])
-            p, s = self.refine(image, p, min(width, w), steps, rounds)
+            p, s = self._refine(image, p, min(width, w), steps, rounds)
         p, s = self._keep(p, s, 1)
         self.last_score = float(s[0])
         return candidate_pose(p[0], self.depth)
@@ -352,7 +367,7 @@ class GlobalMIServo:
                 start = parameters_of(self.estimate, self.depth)
             except ValueError:  # the estimated optical axis no longer meets the plane
                 raise TaskStopped("mi-global: the estimated view no longer meets the plane") from None
-            p, s = self.refine(img, start, self.track_width,
+            p, s = self._refine(_ImageLevels(img, self.camera), start, self.track_width,
                                [0.01 * self.depth, 0.01 * self.depth, 0.01, 0.005, 0.005, 0.005], 6)
             self.last_score = float(s[0])
             self.estimate = candidate_pose(p[0], self.depth)

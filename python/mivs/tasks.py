@@ -321,6 +321,17 @@ def _mi_collapse(law):
     return check
 
 
+def _mi_collapse_once_switched(law, mi_stage):
+    """MI's own failure rule for a law that hands over to ``mi_stage`` (``law.switch_iteration``
+    set): checked once MI drives the camera."""
+    collapse = _mi_collapse(mi_stage)
+
+    def check(image, v, mi):
+        return None if law.switch_iteration is None else collapse(image, v, mi)
+
+    return check
+
+
 def _constant_depth(cfg: TaskConfig) -> float:
     """The constant Z of the laws: the depth of the surface at the image centre."""
     return cfg.distance / math.cos(math.radians(cfg.tilt))
@@ -361,8 +372,7 @@ def _law(cfg: TaskConfig, reference, camera, depth_map=None):
         law = GlobalMIServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain, bins=cfg.bins,
                             fine=mi_law(cfg, reference, camera), dt=cfg.dt, max_linear=cfg.max_linear,
                             max_angular=cfg.max_angular)
-        collapse = _mi_collapse(law.fine)
-        return law, law.cost, lambda image, v, mi: None if law.switch_iteration is None else collapse(image, v, mi)
+        return law, law.cost, _mi_collapse_once_switched(law, law.fine)
     if cfg.method == "sift":
         law = SiftServo(reference, camera, depth=_constant_depth(cfg), gain=cfg.gain)
         return law, law.cost, None
@@ -372,12 +382,7 @@ def _law(cfg: TaskConfig, reference, camera, depth_map=None):
                          if cfg.method == "mi-hybrid" else {}))
     if cfg.method == "hybrid":
         return law, law.cost, None
-    collapse = _mi_collapse(law.mi)
-
-    def check(image, v, mi):  # MI's own failure rule, once MI drives the camera
-        return None if law.switch_iteration is None else collapse(image, v, mi)
-
-    return law, law.cost, check
+    return law, law.cost, _mi_collapse_once_switched(law, law.mi)
 
 
 def divergence_bound(cfg: TaskConfig, error_t: float, error_r_deg: float) -> float:
