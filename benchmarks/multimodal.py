@@ -11,8 +11,8 @@ oblique views) finds MIN_MATCHES inlier matches at the start. Every method runs 
 those starts (planar renderer, the task defaults: the desired pose 1 m above the 2.4 m
 wide plane, at most 1500 iterations). Converged: within 1 cm and 1 deg (loose: the map
 and the satellite image need not peak at the same pose to the millimetre). Writes
-records.jsonl, table.md and multimodal.png (reference map, start, final view and the
-map's edges over it) to --out. Any CPU; the table says which.
+records.jsonl, table.md and multimodal.png (reference map, start, final view, and the map
+and the final view in alternate tiles) to --out. Any CPU; the table says which.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import cv2
 import numpy as np
 from mivs.baselines import MIN_MATCHES, SIMULATED_CONTRAST, SIMULATED_TILTS, SiftServo
 from mivs.camera import CameraIntrinsics
@@ -81,6 +80,15 @@ def _run(job):
     return rec, (out.desired, out.initial, out.final) if method == "mi-global" else None
 
 
+def checkerboard(a: np.ndarray, b: np.ndarray, tiles: tuple = (4, 3)) -> np.ndarray:
+    """a and b in alternate tiles (tiles across, down): where b is registered to a, edges
+    run on across the tile borders."""
+    h, w = a.shape
+    cols = (np.arange(w) * tiles[0] // w)[None, :]
+    rows = (np.arange(h) * tiles[1] // h)[:, None]
+    return np.where((rows + cols) % 2 == 0, a, b)
+
+
 def figure(images, path: Path) -> None:
     import matplotlib
 
@@ -88,13 +96,11 @@ def figure(images, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     desired, initial, final = images
-    edges = cv2.Canny(desired.astype(np.uint8), 60, 150) > 0
-    overlay = np.dstack([final / 255.0] * 3)
-    overlay[edges] = (1.0, 0.2, 0.1)
     fig, ax = plt.subplots(1, 4, figsize=(13, 2.9))
-    for a, img, title in zip(ax, (desired, initial, final, overlay),
-                             ("reference (map)", "start (satellite)", "final (satellite)", "final + the map's edges")):
-        a.imshow(img, cmap="gray", vmin=0, vmax=255) if img.ndim == 2 else a.imshow(img)
+    for a, img, title in zip(ax, (desired, initial, final, checkerboard(desired, final)),
+                             ("reference (map)", "start (satellite)", "final (satellite)",
+                              "map and final view, alternate tiles")):
+        a.imshow(img, cmap="gray", vmin=0, vmax=255)
         a.set_title(title, fontsize=10)
         a.axis("off")
     fig.tight_layout()

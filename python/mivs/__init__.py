@@ -14,7 +14,7 @@ _os.environ.setdefault("MUJOCO_GL", "egl")
 from . import _core  # noqa: E402
 from .camera import CameraIntrinsics  # noqa: E402
 from .geometry import expm_twist, pose_error, pose_from_offset
-from .global_mi import GlobalMIServo
+from .global_mi import GlobalMIServo, GlobalSearch
 from .mi import AdaptiveGainServo, CoarseToFineServo, MIServo, mutual_information, mutual_information_256, prefilter
 from .photometric import PhotometricServo
 
@@ -25,6 +25,7 @@ __all__ = [
     "AdaptiveGainServo",
     "CoarseToFineServo",
     "GlobalMIServo",
+    "GlobalSearch",
     "MIServo",
     "PhotometricServo",
     "__version__",

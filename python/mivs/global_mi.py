@@ -134,7 +134,10 @@ class GlobalSearch:
     Distances D are ``distances`` x the plane depth; tilts a disc of radius
     ``max_tilt`` sampled every ``tilt_step``; rolls every ``roll_step`` over the full
     turn; view points (X, Y) on a ``view_points`` x ``view_points`` grid over
-    ``view_extent`` x the desired view's half-footprint. Angles in degrees.
+    ``view_extent`` x the desired view's half-footprint. Angles in degrees. Candidates
+    are scored by ``objective`` (MI x overlap: the score of unrelated views does not
+    grow as they see less of the reference, docs/math.md); ``keeps`` are the candidates
+    each of the four refinement stages starts from.
     """
 
     distances: tuple = (0.6, 0.85, 1.2, 1.7, 2.4, 3.4)
@@ -147,9 +150,9 @@ class GlobalSearch:
     min_overlap: float = 0.3  # candidates seeing less of the reference are not scored
     shift_step: float = 1.5  # coarse pixels between the view points of the shift grid
     shift_extent: float = 0.75
-    objective: str = "mi*sqrt(overlap)"  # a key of OBJECTIVES
+    objective: str = "mi*overlap"  # a key of OBJECTIVES
     bins: int = 16  # histogram bins of the search (the law of the last stage has its own)
-    first_keep: int = 256  # grid candidates the first refinement stage keeps
+    keeps: tuple = (1024, 128, 16, 2)  # candidates kept by each of the four refinement stages
 
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:
@@ -159,6 +162,10 @@ class GlobalSearch:
             as_positive(getattr(self, name), name)
         if not self.distances or any(not (np.isfinite(d) and d > 0) for d in self.distances):
             raise ValueError(f"distances: expected positive factors of the depth, got {self.distances}")
+        k = tuple(self.keeps)
+        if (len(k) != 4 or any(not isinstance(n, (int, np.integer)) or n < 1 for n in k)
+                or any(a < b for a, b in zip(k, k[1:]))):
+            raise ValueError(f"keeps: expected 4 non-increasing positive integers, got {self.keeps}")
 
     def grid(self, depth: float, half_width: float, half_height: float) -> np.ndarray:
         """The candidates (n, 6): the wide grid (every tilt, a few view points) and the
@@ -217,9 +224,9 @@ class GlobalMIServo:
 
     1. At the first call, ``register`` estimates the current pose in the desired frame,
        cd_T_c, from MI alone: every candidate of ``search.grid`` is scored at the coarse
-       level (reference 40 x 30, image 80 x 60, ``search.bins`` bins, MI x sqrt(overlap));
+       level (reference 40 x 30, image 80 x 60, ``search.bins`` bins, MI x overlap);
        the best are refined by a pattern search, fewer and finer at each stage
-       (successive halving: 40 x 30, 80 x 60, 160 x 120).
+       (successive halving, ``search.keeps``: 40 x 30, 80 x 60, 160 x 120).
     2. While the estimated error is above ``switch_t`` / ``switch_r``, the camera moves
        toward the estimated desired pose (its centre on a straight line, v = -k R^T t,
        w = -k theta u, k = ``approach_gain``, scaled down to ``max_linear`` /
@@ -335,8 +342,8 @@ class GlobalMIServo:
                          math.radians(8)])
         fine = np.array([0.01 * self.depth, 0.01 * self.depth, 0.01, 0.005, 0.005, 0.005])
         stay = np.array([[0.0, 0.0, math.log(self.depth), 0.0, 0.0, 0.0]])  # the camera already at the goal
-        for keep, width, steps, rounds in ((self.search.first_keep, coarse, wide, 4), (32, coarse, wide / 4, 8),
-                                           (8, track, wide / 8, 10), (2, 160, fine, 12)):
+        stages = ((coarse, wide, 4), (coarse, wide / 4, 8), (track, wide / 8, 10), (160, fine, 12))
+        for keep, (width, steps, rounds) in zip(self.search.keeps, stages):
             p, s = self._keep(p, s, keep)
             if len(p) == 0:
                 return None

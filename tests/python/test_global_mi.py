@@ -182,6 +182,25 @@ def test_the_global_search_finds_a_shift_a_turn_and_a_scale(offset):
     assert law.evaluations > 10_000  # the grid was searched, not just a local step
 
 
+def test_mi_times_overlap_registers_a_multimodal_view_that_sqrt_overlap_turns_upside_down():
+    """Case 17 of benchmarks/multimodal.py (seed 0; 0.43 m farther, nearly no turn): scored by
+    MI x overlap the search registers it; by MI x sqrt(overlap), which rewards seeing less
+    of the reference (docs/math.md), it lands on a view turned by more than 150 deg."""
+    camera = CameraIntrinsics.from_fovy(60.0, 320, 240)
+    w_T_cd = fronto_parallel_pose(1.0)
+    start = (-0.17782516699925813, -0.16439388844618869, -0.4301745563602498, 1.600268200815152,
+             -0.945656048698714, 0.32424632045520957)
+    w_T_c = pose_from_offset(w_T_cd, start)
+    reference = PlanarScene(load_texture("map_mediterranean"), 2.4, camera).render(w_T_cd)
+    image = PlanarScene(load_texture("satellite_mediterranean"), 2.4, camera).render(w_T_c)
+    truth = np.linalg.inv(w_T_cd) @ w_T_c
+    ours = pose_error(GlobalMIServo(reference, camera).register(image), truth)
+    assert ours[0] < 0.05 and ours[1] < 3.0, ours
+    earlier = GlobalSearch(objective="mi*sqrt(overlap)", keeps=(256, 32, 8, 2))
+    theirs = pose_error(GlobalMIServo(reference, camera, search=earlier).register(image), truth)
+    assert theirs[1] > 150.0, theirs
+
+
 # -- the closed loop -------------------------------------------------------------------------------
 
 def test_a_reach_case_mi_fails_converges_with_mi_global():
@@ -223,7 +242,9 @@ def test_the_reference_texture_renders_the_desired_image():
 
 
 @pytest.mark.parametrize(("options", "match"), [({"objective": "ssd"}, "objective"), ({"bins": 2}, "bins"),
-                                                ({"roll_step": 0.0}, "roll_step"), ({"distances": ()}, "distances")])
+                                                ({"roll_step": 0.0}, "roll_step"), ({"distances": ()}, "distances"),
+                                                ({"keeps": (8, 16, 4, 2)}, "keeps"), ({"keeps": (8, 4)}, "keeps"),
+                                                ({"keeps": (8, 4, 2, 0)}, "keeps")])
 def test_bad_search_options_are_refused(options, match):
     with pytest.raises(ValueError, match=match):
         GlobalSearch(**options)
