@@ -162,7 +162,7 @@ class GlobalSearch:
             as_positive(getattr(self, name), name)
         if not self.distances or any(not (np.isfinite(d) and d > 0) for d in self.distances):
             raise ValueError(f"distances: expected positive factors of the depth, got {self.distances}")
-        k = tuple(self.keeps)
+        k = tuple(self.keeps) if isinstance(self.keeps, (tuple, list)) else ()
         if (len(k) != 4 or any(not isinstance(n, (int, np.integer)) or n < 1 for n in k)
                 or any(a < b for a, b in zip(k, k[1:]))):
             raise ValueError(f"keeps: expected 4 non-increasing positive integers, got {self.keeps}")

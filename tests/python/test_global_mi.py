@@ -244,7 +244,7 @@ def test_the_reference_texture_renders_the_desired_image():
 @pytest.mark.parametrize(("options", "match"), [({"objective": "ssd"}, "objective"), ({"bins": 2}, "bins"),
                                                 ({"roll_step": 0.0}, "roll_step"), ({"distances": ()}, "distances"),
                                                 ({"keeps": (8, 16, 4, 2)}, "keeps"), ({"keeps": (8, 4)}, "keeps"),
-                                                ({"keeps": (8, 4, 2, 0)}, "keeps")])
+                                                ({"keeps": (8, 4, 2, 0)}, "keeps"), ({"keeps": 256}, "keeps")])
 def test_bad_search_options_are_refused(options, match):
     with pytest.raises(ValueError, match=match):
         GlobalSearch(**options)
