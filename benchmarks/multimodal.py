@@ -31,7 +31,7 @@ from mivs.geometry import pose_from_offset
 from mivs.reach import failure_mode
 from mivs.sim.planar import PlanarScene, fronto_parallel_pose, visible_fraction
 from mivs.sweep import wilson
-from mivs.tasks import TaskConfig, run_task
+from mivs.tasks import TaskConfig, run_task, task_stop
 from mivs.textures import MULTIMODAL, load_texture
 
 REFERENCE, SCENE = MULTIMODAL  # the map, the satellite image
@@ -71,8 +71,8 @@ def _run(job):
     method, k, start, max_iter = job
     t0 = time.perf_counter()
     out = run_task(TaskConfig(method=method, renderer="planar", texture=SCENE, reference_texture=REFERENCE,
-                              start=tuple(start), max_iter=max_iter))
-    s = out.summary
+                              start=tuple(start), stop=task_stop(max_iter=max_iter)))
+    s = out.summary.to_dict()
     rec = {"method": method, "case": k, "start": list(start), "converged": s["converged"], "mode": failure_mode(s),
            "reason": s["reason"], "iterations": s["iterations"], "initial_error_t_m": s["initial_error_t_m"],
            "initial_error_r_deg": s["initial_error_r_deg"], "final_error_t_m": s["final_error_t_m"],

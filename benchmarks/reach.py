@@ -34,7 +34,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-from mivs.reach import REACH_STARTS, run_case
+from mivs.reach import REACH_STARTS, STOP_FIELDS, run_case
 from mivs.sweep import wilson
 from mivs.tasks import TaskConfig
 from mivs.textures import load_image, load_texture
@@ -83,7 +83,7 @@ def parse_method(spec: str) -> tuple[str, dict]:
     """'mi', 'mi:printed' or 'mi:damping=0:background=black' -> (method, TaskConfig options)."""
     name, *variants = spec.split(":")
     config, law = {}, {}
-    fields = {f.name for f in dataclasses.fields(TaskConfig)}
+    fields = {f.name for f in dataclasses.fields(TaskConfig)} | set(STOP_FIELDS)
     for v in variants:
         if v == "printed":
             config["as_printed"] = True

@@ -7,7 +7,7 @@ the desired pose 1 m above it, px = py = 870, (u0, v0) = (160, 120), 320x240; th
 cdMc = translation (-0.155, -0.286, -0.155) m, theta-u (-15, 5, -20) deg (0.360 m,
 25.5 deg); v = -30 (H* + mu diag H*)^-1 L*^T e at dt = 0.04 s, saturated at 1 m/s and
 90 deg/s by scaling. ViSP converges in 252 iterations to 0.10 mm. Prints, for the ``ssd``
-law (tasks.SSD_CHOICES) and for SSD as printed in [CM11] (mu = 0.01 throughout, raw images,
+law (laws.SSD_CHOICES) and for SSD as printed in [CM11] (mu = 0.01 throughout, raw images,
 a 1-pixel border), the iterations to 0.3 mm and 0.03 deg and the error after --max-iter.
 """
 
@@ -18,9 +18,9 @@ import math
 
 import mivs
 import mivs.sim
+from mivs.laws import SSD_CHOICES
 from mivs.reach import REACH_STARTS
 from mivs.servo import Safety, StopRule, servo_loop
-from mivs.tasks import SSD_CHOICES
 from mivs.textures import load_texture
 
 CAMERA = mivs.CameraIntrinsics(870.0, 870.0, 160.0, 120.0)

@@ -23,8 +23,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+from mivs import laws
 from mivs.sweep import STRICT, SweepConfig, _pool_run, grid_tasks
-from mivs.tasks import METHODS
 
 PAPER = {0: 26.7, 10: 27.6, 20: 25.2, 30: 21.0, 40: 12.4, 50: 1.8}  # Table I, convergence %
 
@@ -43,7 +43,7 @@ def converged(rec: dict) -> bool:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--method", choices=METHODS, default="mi")
+    ap.add_argument("--method", choices=laws.names(), default="mi")
     ap.add_argument("--rz", default="0,10,20,30,40,50")
     ap.add_argument("--n", type=int, default=400, help="starts per rz0 (of 9261)")
     ap.add_argument("--seed", type=int, default=0)

@@ -12,7 +12,8 @@ import argparse
 import json
 from pathlib import Path
 
-from mivs.tasks import PAPER_TASKS, TaskConfig, run_task, write_summary
+from mivs.report import write_summary
+from mivs.tasks import PAPER_TASKS, TaskConfig, run_task, task_stop
 
 #: task -> (scene, perturbation, the paper's initial and final errors)
 TASKS = {
@@ -43,10 +44,10 @@ def main(argv=None):
         scene, perturb, paper = TASKS[name]
         for method in args.methods:
             cfg = TaskConfig(method=method, texture=args.texture, start=PAPER_TASKS[name], scene=scene,
-                             perturb=perturb, max_iter=args.max_iter, debias=args.debias,
+                             perturb=perturb, stop=task_stop(max_iter=args.max_iter), debias=args.debias,
                              as_printed=args.as_printed)
             out = run_task(cfg)
-            s = out.summary
+            s = out.summary.to_dict()
             rows.append({"task": name, **s})
             if args.out:
                 d = Path(args.out) / f"{name}_{method}"

@@ -41,30 +41,31 @@ print("MI(I, I*)  =", mivs.mutual_information(current, reference))"""),
         new_code_cell("""servo = mivs.MIServo(reference, camera, depth=1.0)
 print("H* eigenvalues:", np.linalg.eigvalsh(servo.hessian_at_desired).round(1))
 print("velocity (m/s, rad/s):", servo.velocity(current).round(4))"""),
-        new_markdown_cell("## One positioning task on the MuJoCo gantry\nThe paper's nominal task; `run_task` is "
-                          "what `mivs servo` runs."),
-        new_code_cell("""from mivs.tasks import PAPER_TASKS, TaskConfig, run_task
-from mivs.plots import plot_errors
-outcome = run_task(TaskConfig(method="mi", start=PAPER_TASKS["nominal"], max_iter=80 if QUICK else 600))
-print({k: outcome.summary[k] for k in ("converged", "reason", "iterations", "final_error_t_m", "final_error_r_deg")})
-plot_errors(outcome, "errors.png")
-plt.figure(figsize=(10, 6.5)); plt.imshow(plt.imread("errors.png")); plt.axis("off");"""),
+        new_markdown_cell("## One positioning task on the MuJoCo gantry\nThe paper's nominal task; `run_to` runs "
+                          "it as `mivs servo` does and writes the same outputs (result.json, images, errors.png)."),
+        new_code_cell("""from mivs.report import run_to
+from mivs.tasks import PAPER_TASKS, TaskConfig, task_stop
+outcome = run_to(TaskConfig(method="mi", start=PAPER_TASKS["nominal"], stop=task_stop(max_iter=80 if QUICK else 600)),
+                 "quickstart-run")
+s = outcome.summary
+print(s.converged, s.reason, s.iterations, s.final_error_t_m, s.final_error_r_deg)
+plt.figure(figsize=(10, 6.5)); plt.imshow(plt.imread("quickstart-run/errors.png")); plt.axis("off");"""),
     ],
     "02_robustness.ipynb": [
         new_markdown_cell("# Robustness: lighting, specularities, occlusions, noise, a non-planar scene\n\n"
                           "The positioning tasks of Section V-A in MuJoCo, and the cost functions of Fig. 2."),
         new_code_cell(HEADER),
-        new_code_cell("""from mivs.tasks import PAPER_TASKS, TaskConfig, run_task
+        new_code_cell("""from mivs.tasks import PAPER_TASKS, TaskConfig, run_task, task_stop
 tasks = [("nominal", "plane", "none"), ("lights", "plane", "lights"), ("spotlight", "plane", "spotlight"),
          ("occlusion", "plane", "occlusion"), ("drape", "drape", "none")]
 if QUICK:
     tasks = tasks[:2]
 rows = []
 for name, scene, perturb in tasks:
-    out = run_task(TaskConfig(start=PAPER_TASKS[name], scene=scene, perturb=perturb, max_iter=60 if QUICK else 1500))
-    s = out.summary
-    rows.append((name, s["converged"], round(s["initial_error_t_m"], 3), round(s["final_error_t_m"] * 1e3, 3),
-                 round(s["final_error_r_deg"], 3), s["iterations"]))
+    stop = task_stop(max_iter=60 if QUICK else 1500)
+    s = run_task(TaskConfig(start=PAPER_TASKS[name], scene=scene, perturb=perturb, stop=stop)).summary
+    rows.append((name, s.converged, round(s.initial_error_t_m, 3), round(s.final_error_t_m * 1e3, 3),
+                 round(s.final_error_r_deg, 3), s.iterations))
 for r in rows:
     print("%-10s converged=%s start %.3f m -> %.3f mm, %.3f deg in %d iterations" % r)"""),
         new_markdown_cell("## Fig. 2: MI and SSD along a translation"),
@@ -81,9 +82,10 @@ ax[0].legend();"""),
         new_markdown_cell("# MI, SSD, SIFT and hybrid servoing (Section VI-B, Fig. 11)\n\nThe same start, "
                           "with the plane's right half in shadow (`perturb=\"split\"`)."),
         new_code_cell(HEADER),
-        new_code_cell("""from mivs.tasks import PAPER_TASKS, TaskConfig, comparison_table, run_comparison
+        new_code_cell("""from mivs.report import comparison_table
+from mivs.tasks import PAPER_TASKS, TaskConfig, run_comparison, task_stop
 from mivs.plots import plot_comparison
-cfg = TaskConfig(perturb="split", start=PAPER_TASKS["nominal"], max_iter=40 if QUICK else 600)
+cfg = TaskConfig(perturb="split", start=PAPER_TASKS["nominal"], stop=task_stop(max_iter=40 if QUICK else 600))
 outcomes = run_comparison(cfg)
 print(comparison_table(outcomes))
 plot_comparison(outcomes, "comparison.png")

@@ -13,10 +13,13 @@ _os.environ.setdefault("MUJOCO_GL", "egl")
 
 from . import _core  # noqa: E402
 from .camera import CameraIntrinsics  # noqa: E402
+from .coarse_to_fine import AdaptiveGainServo, CoarseToFineServo
 from .geometry import expm_twist, pose_error, pose_from_offset
 from .global_mi import GlobalMIServo, GlobalSearch
-from .mi import AdaptiveGainServo, CoarseToFineServo, MIServo, mutual_information, mutual_information_256, prefilter
+from .information import mutual_information, mutual_information_256, prefilter
+from .mi import MIServo
 from .photometric import PhotometricServo
+from .servo import Status
 
 __version__ = _metadata.version("mivs")  # the one place it is written: pyproject.toml
 
@@ -28,6 +31,7 @@ __all__ = [
     "GlobalSearch",
     "MIServo",
     "PhotometricServo",
+    "Status",
     "__version__",
     "_core",
     "expm_twist",

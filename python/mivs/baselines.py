@@ -96,7 +96,9 @@ class SiftServo:
         When fewer than MIN_MATCHES inliers remain (the loop records the reason).
     """
 
-    def __init__(self, reference, camera: CameraIntrinsics, depth: float = 1.0, gain: float = 1.0,
+    name = "sift"
+
+    def __init__(self, reference, camera: CameraIntrinsics, *, depth: float = 1.0, gain: float = 1.0,
                  tilts=(), contrast: float = 0.04) -> None:
         ref = as_image(reference, "reference")
         self.camera = as_camera(camera)
@@ -161,6 +163,9 @@ class SiftServo:
         """Mean distance between matched points (px) at the last velocity."""
         return self.last_error_px
 
+    def events(self) -> dict:
+        return {}
+
 
 class HybridServo:
     """SIFT IBVS until the mean feature error is below ``switch_px``, then MI (eq. 21).
@@ -170,12 +175,12 @@ class HybridServo:
     an initialiser: when it finds too few matches (at the start, or once the view has moved
     away) the law goes on with MI from where the camera is instead of stopping the task;
     ``tilts`` and ``contrast`` go to SiftServo (``mi-hybrid`` uses SIMULATED_TILTS and
-    SIMULATED_CONTRAST). The MI stage is ``mi``, an MI law for this reference (one with
-    ``velocity``, ``mutual_information`` and ``reference_mutual_information``), or by
-    default ``MIServo(reference, camera, depth, gain, **mi_options)``.
+    SIMULATED_CONTRAST). The MI stage is ``mi``, a ControlLaw whose cost is MI for this
+    reference (``velocity``, ``cost``, and ``failure`` if it has one), or by
+    default ``MIServo(reference, camera, depth=depth, gain=gain, **mi_options)``.
     """
 
-    def __init__(self, reference, camera: CameraIntrinsics, depth: float = 1.0, gain: float = 1.0,
+    def __init__(self, reference, camera: CameraIntrinsics, *, depth: float = 1.0, gain: float = 1.0,
                  switch_px: float = 2.0, fallback: bool = False, tilts=(), contrast: float = 0.04,
                  mi=None, **mi_options) -> None:
         self.sift = SiftServo(reference, camera, depth=depth, gain=gain, tilts=tilts, contrast=contrast)
@@ -184,6 +189,7 @@ class HybridServo:
         self.mi = mi if mi is not None else MIServo(reference, camera, depth=depth, gain=gain, **mi_options)
         self.switch_px = as_positive(switch_px, "switch_px")
         self.fallback = bool(fallback)
+        self.name = "mi-hybrid" if self.fallback else "hybrid"
         self.iteration = 0
         self.switch_iteration = None
         self.switch_reason = None
@@ -205,4 +211,18 @@ class HybridServo:
         return self.mi.velocity(image)
 
     def cost(self, image) -> float:
-        return self.mi.mutual_information(image)
+        return self.mi.cost(image)
+
+    def failure(self, image, v, mi) -> str | None:
+        """With ``fallback`` (SIFT only initialises), the MI stage's failure rule once it drives
+        the camera; without, none (the paper's hybrid)."""
+        if not self.fallback or self.switch_iteration is None:
+            return None
+        rule = getattr(self.mi, "failure", None)
+        return rule(image, v, mi) if rule is not None else None
+
+    def events(self) -> dict:
+        """When the law switched to MI, and why."""
+        if self.switch_iteration is None:
+            return {}
+        return {"switch_iteration": self.switch_iteration, "switch_reason": self.switch_reason}

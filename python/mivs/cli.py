@@ -13,6 +13,14 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from .cli_options import (  # noqa: E402
+    add_compare_arguments,
+    add_navigate_arguments,
+    add_sweep_arguments,
+    add_task_arguments,
+    task_options,
+)
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit code 2
@@ -55,127 +63,24 @@ def _progress(stream=sys.stderr, every=50, label=""):
     return report, done
 
 
-def _add_task_arguments(p: argparse.ArgumentParser, *, demo: bool) -> None:
-    from .tasks import METHODS, PERTURBATIONS, RENDERERS, SCENES
-
-    if not demo:
-        p.add_argument("--method", choices=METHODS, default="mi",
-                       help="mi (eq. 21 of the paper, with the choices of mivs; --as-printed: as printed), ssd, "
-                            "sift, hybrid; ours: mi-depth (per-pixel depth at the desired pose), mi-adapt "
-                            "(adaptive gain), mi-hybrid (SIFT with simulated oblique views, then MI), mi-global "
-                            "(a global MI search over camera poses, then MI; no features)")
-        p.add_argument("--texture", default="coffee",
-                       help="image file, or a shipped texture: camera, coffee, astronaut (default coffee)")
-        p.add_argument("--reference-texture", default=None, metavar="TEXTURE",
-                       help="render the desired image from this texture instead (a multimodal task, e.g. "
-                            "--reference-texture map_mediterranean --texture satellite_mediterranean)")
-        p.add_argument("--start", default=None,
-                       help="initial pose from the desired one, camera frame: 'tx ty tz rx ry rz' (m, deg); "
-                            "default: the paper's nominal task")
-        p.add_argument("--scene", choices=SCENES, default="plane")
-        p.add_argument("--tilt", type=float, default=0.0,
-                       help="desired view turned about its x axis (deg): the plane seen obliquely")
-        p.add_argument("--perturb", choices=PERTURBATIONS, default="none")
-        p.add_argument("--gain", type=float, default=20.0, help="lambda (1/s), default 20")
-        _add_law_arguments(p)
-        p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--renderer", choices=RENDERERS, default="mujoco")
-    p.add_argument("--max-iter", type=int, default=1500)
-    p.add_argument("--out", default="mivs-demo" if demo else "mivs-out")
-    p.add_argument("--video", action="store_true", help="write video.mp4 of the camera view and error image")
-
-
-def _add_law_arguments(p: argparse.ArgumentParser) -> None:
-    from .tasks import BACKGROUNDS
-
-    p.add_argument("--as-printed", action="store_true",
-                   help="the laws as printed: MI with one 5x5 prefilter, undamped H*, L_MI regulated to 0, "
-                        "intensities on [0, 255]; SSD as [CM11] (see docs/math.md)")
-    p.add_argument("--debias", action=argparse.BooleanOptionalAction, default=None,
-                   help="regulate L_MI - L_MI(I*) at the finest level (default: on, off with --as-printed)")
-    p.add_argument("--background", choices=BACKGROUNDS, default="mean",
-                   help="what the camera sees beyond the texture (default: its mean grey)")
-
-
 def _run(args, cfg) -> int:
-    import cv2
-
-    from .plots import plot_errors
-    from .tasks import error_image, run_task, write_summary
+    from .report import run_to
 
     out_dir = _out_dir(args.out)
-    writer = None
-    if args.video:
-        w, h = cfg.size
-        writer = cv2.VideoWriter(str(out_dir / "video.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 25, (2 * w, h), False)
-
-    def on_frame(img, ref):
-        if writer is not None:
-            writer.write(cv2.hconcat([img.astype("uint8"), error_image(img, ref)]))
-
     report, done = _progress()
     sys.stderr.write(f"mivs: {cfg.method} servo, {cfg.renderer} renderer, scene {cfg.scene}, "
                      f"perturbation {cfg.perturb}\n")
     try:
-        outcome = run_task(cfg, progress=report, on_frame=on_frame)
+        outcome = run_to(cfg, out_dir, video=args.video, progress=report)
     finally:
         done()
-        if writer is not None:
-            writer.release()
-    write_summary(outcome, out_dir)
-    cv2.imwrite(str(out_dir / "desired.png"), outcome.desired.astype("uint8"))
-    cv2.imwrite(str(out_dir / "initial.png"), outcome.initial.astype("uint8"))
-    cv2.imwrite(str(out_dir / "final.png"), outcome.final.astype("uint8"))
-    cv2.imwrite(str(out_dir / "error_initial.png"), error_image(outcome.initial, outcome.desired))
-    cv2.imwrite(str(out_dir / "error_final.png"), error_image(outcome.final, outcome.desired))
-    plot_errors(outcome, out_dir / "errors.png")
     s = outcome.summary
-    print(f"{'converged' if s['converged'] else 'did not converge'} ({s['reason']}) after {s['iterations']} "
-          f"iterations: error {s['initial_error_t_m']:.3f} m / {s['initial_error_r_deg']:.1f} deg -> "
-          f"{s['final_error_t_m'] * 1e3:.3f} mm / {s['final_error_r_deg']:.3f} deg; "
-          f"{s['ms_per_iteration_render']:.1f} ms render + {s['ms_per_iteration_kernel']:.1f} ms kernel "
+    print(f"{'converged' if s.converged else 'did not converge'} ({s.reason}) after {s.iterations} "
+          f"iterations: error {s.initial_error_t_m:.3f} m / {s.initial_error_r_deg:.1f} deg -> "
+          f"{s.final_error_t_m * 1e3:.3f} mm / {s.final_error_r_deg:.3f} deg; "
+          f"{s.ms_per_iteration_render:.1f} ms render + {s.ms_per_iteration_kernel:.1f} ms kernel "
           f"per iteration; outputs in {out_dir}/")
     return 0
-
-
-def _add_compare_arguments(p: argparse.ArgumentParser) -> None:
-    from .tasks import RENDERERS
-
-    p.add_argument("--perturb", choices=("none", "split"), default="none")
-    p.add_argument("--texture", default="coffee")
-    p.add_argument("--start", default=None, help="'tx ty tz rx ry rz' (m, deg); default: the nominal task")
-    p.add_argument("--renderer", choices=RENDERERS, default="mujoco")
-    p.add_argument("--max-iter", type=int, default=600)
-    _add_law_arguments(p)
-    p.add_argument("--out", default="mivs-compare")
-
-
-def _add_sweep_arguments(p: argparse.ArgumentParser) -> None:
-    from .sweep import PROTOCOLS
-    from .tasks import METHODS, RENDERERS
-
-    p.add_argument("--grid", type=int, default=5, help="points per axis (the paper: 21)")
-    p.add_argument("--rz", default="0,10,20,30,40,50", help="initial rotations about the optical axis (deg)")
-    p.add_argument("--method", choices=METHODS, default="mi")
-    p.add_argument("--renderer", choices=RENDERERS, default="planar")
-    p.add_argument("--texture", default="coffee")
-    p.add_argument("--protocol", choices=tuple(PROTOCOLS), default="paper",
-                   help="paper: 320x240, up to 5000 iterations, no stall rule; fast: 160x120, 2000, stall 100")
-    p.add_argument("--sample", type=int, default=None, metavar="N",
-                   help="run N starts per rz0 drawn at random from the grid (the same for every method)")
-    p.add_argument("--seed", type=int, default=0, help="seed of --sample")
-    p.add_argument("--max-iter", type=int, default=None, help="default: the protocol's")
-    p.add_argument("--stall", type=int, default=None, metavar="N",
-                   help="stop a task whose error falls by < 1 %% in N iterations (0: never; default: the protocol's)")
-    p.add_argument("--size", default=None, help="image size WxH (default: the protocol's)")
-    p.add_argument("--tilt", type=float, default=0.0,
-                   help="desired view turned about its x axis (deg); the starts look at what it sees")
-    p.add_argument("--scene", choices=("plane", "drape"), default="plane", help="drape: MuJoCo renderer only")
-    _add_law_arguments(p)
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    p.add_argument("--backend", choices=("local", "ray"), default="local")
-    p.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
-    p.add_argument("--out", default="mivs-sweep")
 
 
 def _sweep(args) -> int:
@@ -186,36 +91,26 @@ def _sweep(args) -> int:
         rz = tuple(float(x) for x in args.rz.replace(",", " ").split())
     except ValueError:
         return _fail(f"rz: expected comma-separated angles in degrees, got {args.rz!r}")
-    if not rz:
-        return _fail("rz: expected at least one angle")
-    if args.grid < 1 or args.grid > 101:
-        return _fail(f"grid: expected 1 to 101 points per axis, got {args.grid}")
-    if args.workers < 1:
-        return _fail(f"workers: expected >= 1, got {args.workers}")
-    if args.max_iter is not None and args.max_iter < 1:
-        return _fail(f"max_iter: expected a positive integer, got {args.max_iter}")
-    if args.stall is not None and args.stall < 0:
-        return _fail(f"stall: expected >= 0 iterations, got {args.stall}")
-    if args.sample is not None and args.sample < 1:
-        return _fail(f"sample: expected a positive number of starts, got {args.sample}")
     size = None
     if args.size is not None:
         try:
             size = tuple(int(v) for v in args.size.lower().split("x"))
         except ValueError:
             size = ()
-        if len(size) != 2 or min(size) < 8:
+        if len(size) != 2:
             return _fail(f"size: expected WxH with W, H >= 8, e.g. 320x240, got {args.size!r}")
     from .tasks import TaskConfig, check_task
 
-    out_dir = _out_dir(args.out)
+    extra = {"background": args.background, **task_options(args, TaskConfig)}
     cfg = SweepConfig(grid=args.grid, rz=rz, method=args.method, renderer=args.renderer,
                       texture=args.texture, protocol=args.protocol, max_iter=args.max_iter, stall_window=args.stall,
                       size=size, sample=args.sample, seed=args.seed, tilt=args.tilt, scene=args.scene,
-                      debias=args.debias, as_printed=args.as_printed, extra={"background": args.background})
-    check_task(TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture,
-                          max_iter=cfg.resolved("max_iter"), tilt=cfg.tilt, scene=cfg.scene,
-                          size=tuple(cfg.resolved("size")), as_printed=cfg.as_printed))
+                      debias=args.debias, as_printed=args.as_printed, extra=extra)
+    cfg.validate()
+    if args.workers < 1:
+        return _fail(f"workers: expected >= 1, got {args.workers}")
+    out_dir = _out_dir(args.out)
+    check_task(cfg.task(None))
     total = len(grid_tasks(cfg))
     sys.stderr.write(f"mivs: sweep of {total} tasks ({args.method}, {args.protocol} protocol, {args.renderer}, "
                      f"{args.workers} workers, {args.backend}) into {out_dir}/\n")
@@ -274,46 +169,13 @@ def _navigate(args) -> int:
     return 0
 
 
-def _figures_from(sources, out_dir) -> list:
-    """Figures from earlier outputs: result.json (Fig. 5/6), summary.json (Fig. 11), results.jsonl (Fig. 9)."""
-    import json as _json
-
-    from .plots import plot_comparison_summary, plot_convergence_domain, plot_history
-    from .sweep import load_results
-
-    made = []
-    for src in sources:
-        d = Path(src)
-        if not d.is_dir():
-            raise ValueError(f"from: no such folder: {d}")
-        tag = d.name or "run"
-        found = False
-        if (d / "result.json").is_file():
-            data = _json.loads((d / "result.json").read_text())
-            if "history" in data:
-                made.append(plot_history(data["history"], data.get("method", "mi"), out_dir / f"fig5_{tag}.png"))
-                found = True
-        if (d / "summary.json").is_file():
-            made.append(plot_comparison_summary(_json.loads((d / "summary.json").read_text()),
-                                                out_dir / f"fig11_{tag}.png"))
-            found = True
-        if (d / "results.jsonl").is_file():
-            good, _ = load_results(d / "results.jsonl")
-            results = list(good.values())
-            for rz in sorted({r["rz0"] for r in results}):
-                made.append(plot_convergence_domain(results, out_dir / f"fig9_{tag}_rz{rz:.0f}.png", rz0=rz))
-            found = True
-        if not found:
-            raise ValueError(f"from: {d} holds no result.json, summary.json or results.jsonl")
-    return made
-
-
 def _figures(args) -> int:
     from .figures import write_figures
+    from .report import figures_from
     from .tasks import TaskConfig
 
     out_dir = _out_dir(args.out)
-    made = _figures_from(args.sources, out_dir)
+    made = figures_from(args.sources, out_dir)
     domains = write_figures(out_dir, TaskConfig(texture=args.texture).texture_image())
     for p in made:
         print(f"summary figure: {p}")
@@ -324,17 +186,21 @@ def _figures(args) -> int:
 
 
 def _compare(args) -> int:
+    from . import laws
     from .plots import plot_comparison
-    from .tasks import METHODS, PAPER_TASKS, TaskConfig, check_task, comparison_table, run_comparison, write_comparison
+    from .report import comparison_table, write_comparison
+    from .tasks import PAPER_TASKS, TaskConfig, check_task, run_comparison, task_stop
 
     cfg = TaskConfig(texture=args.texture, perturb=args.perturb, renderer=args.renderer,
-                     start=args.start if args.start is not None else PAPER_TASKS["nominal"], max_iter=args.max_iter,
-                     as_printed=args.as_printed, debias=args.debias, background=args.background)
+                     start=args.start if args.start is not None else PAPER_TASKS["nominal"],
+                     stop=task_stop(max_iter=args.max_iter), as_printed=args.as_printed, debias=args.debias,
+                     background=args.background, **task_options(args, TaskConfig))
     check_task(cfg)
     out_dir = _out_dir(args.out)
-    sys.stderr.write(f"mivs: comparing {', '.join(METHODS)} ({cfg.renderer}, perturbation {cfg.perturb})\n")
+    methods = laws.names()
+    sys.stderr.write(f"mivs: comparing {', '.join(methods)} ({cfg.renderer}, perturbation {cfg.perturb})\n")
     outcomes = []
-    for method in METHODS:  # one at a time, so that the progress line names the method running
+    for method in methods:  # one at a time, so that the progress line names the method running
         report, done = _progress(label=method)
         try:
             outcomes += run_comparison(cfg, methods=(method,), progress=report)
@@ -348,25 +214,24 @@ def _compare(args) -> int:
 
 
 def main(argv=None) -> int:
+    from . import laws
+
+    try:
+        laws.load_plugins()  # methods from MIVS_LAWS and the mivs.laws entry points, before --method's choices
+    except ValueError as exc:
+        return _fail(str(exc).splitlines()[0])
     parser = _Parser(prog="mivs", description="Mutual-information visual servoing (Dame & Marchand, T-RO 2011).")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     demo = sub.add_parser("demo", help="the paper's nominal positioning task with MI, in MuJoCo")
-    _add_task_arguments(demo, demo=True)
+    add_task_arguments(demo, demo=True)
     servo = sub.add_parser("servo", help="one positioning task")
-    _add_task_arguments(servo, demo=False)
+    add_task_arguments(servo, demo=False)
     compare = sub.add_parser("compare", help="every method from the same start (Fig. 11)")
-    _add_compare_arguments(compare)
+    add_compare_arguments(compare)
     sweep = sub.add_parser("sweep", help="the convergence study of Section VI-A (Table I, Fig. 9)")
-    _add_sweep_arguments(sweep)
-    from .navigation import NAVIGATION_METHODS
-
+    add_sweep_arguments(sweep)
     nav = sub.add_parser("navigate", help="learn a path over a map, replay it over a satellite image (Fig. 8)")
-    nav.add_argument("--learn-texture", default="map_mediterranean")
-    nav.add_argument("--texture", default="satellite_mediterranean")
-    nav.add_argument("--path", default="line", help="line, square, circle, or a file of 'x y' lines (m)")
-    nav.add_argument("--method", choices=NAVIGATION_METHODS, default="mi")
-    nav.add_argument("--renderer", choices=("planar", "mujoco"), default="planar")
-    nav.add_argument("--out", default="mivs-navigate")
+    add_navigate_arguments(nav)
     figures = sub.add_parser("figures", help="the cost-function figures (Figs. 2, 4, Appendix)")
     figures.add_argument("--texture", default="coffee")
     figures.add_argument("--from", dest="sources", nargs="*", default=[],
@@ -414,16 +279,17 @@ def _info(args) -> int:
 
 def _task(args) -> int:
     """``mivs demo`` and ``mivs servo``: one positioning task."""
-    from .tasks import PAPER_TASKS, TaskConfig, check_task
+    from .tasks import PAPER_TASKS, TaskConfig, check_task, task_stop
 
     if args.command == "demo":
-        cfg = TaskConfig(renderer=args.renderer, max_iter=args.max_iter)
+        cfg = TaskConfig(renderer=args.renderer, stop=task_stop(max_iter=args.max_iter))
     else:
         cfg = TaskConfig(method=args.method, texture=args.texture, reference_texture=args.reference_texture,
                          start=args.start if args.start is not None else PAPER_TASKS["nominal"],
                          scene=args.scene, perturb=args.perturb, renderer=args.renderer,
-                         max_iter=args.max_iter, gain=args.gain, debias=args.debias, seed=args.seed,
-                         tilt=args.tilt, as_printed=args.as_printed, background=args.background)
+                         stop=task_stop(max_iter=args.max_iter), gain=args.gain, debias=args.debias, seed=args.seed,
+                         tilt=args.tilt, as_printed=args.as_printed, background=args.background,
+                         **task_options(args, TaskConfig))
     check_task(cfg)
     return _run(args, cfg)
 

@@ -13,7 +13,8 @@ import numpy as np
 from . import _core
 from .camera import CameraIntrinsics
 from .geometry import pose_from_offset
-from .mi import MIServo, mutual_information
+from .information import mutual_information
+from .mi import MIServo
 from .sim.common import NOISE_SIGMA, SPLIT_SHADOW
 from .sim.planar import PlanarScene, fronto_parallel_pose
 from .textures import load_texture

@@ -6,20 +6,14 @@ by the homography each pose induces on the reference's plane (one C++ call,
 ``_core.warped_mutual_information``, at 40 x 30 pixels); a pattern search refines the
 best ones at finer levels; the camera then moves toward the estimated desired pose
 (position-based, the estimate re-registered by MI at every iteration) and hands over
-to eq. (21), coarse to fine, once the estimated error is small.
-
-Candidate poses are written in the desired camera's frame, with the plane at the
-constant depth Z of the laws (z = Z, normal along the optical axis): the point
-(X, Y) where the candidate's optical axis meets the plane, its distance D along
-that axis, its tilt (a rotation vector (a, b, 0) taking the desired optical axis to
-the candidate's) and its roll psi about its own optical axis.
+to eq. (21), coarse to fine, once the estimated error is small. The candidates and
+their geometry are in ``mivs.global_search``.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -27,196 +21,22 @@ import numpy as np
 from . import _core
 from ._validate import as_bins, as_camera, as_image, as_positive
 from .camera import CameraIntrinsics
+from .coarse_to_fine import CoarseToFineServo, coarse_to_fine_sigmas
 from .geometry import expm_twist, rotation_angle_deg
-from .mi import CoarseToFineServo, coarse_to_fine_sigmas
+from .global_search import (  # noqa: F401 - published here first
+    OBJECTIVES,
+    GlobalSearch,
+    _area,
+    _ImageLevels,
+    _scaled,
+    candidate_pose,
+    candidate_poses,
+    parameters_of,
+    plane_homography,
+)
 from .servo import TaskStopped
 
 __all__ = ["GlobalMIServo", "GlobalSearch", "candidate_poses", "plane_homography"]
-
-
-def _rodrigues(w) -> np.ndarray:
-    return expm_twist(np.concatenate([np.zeros(3), np.asarray(w, dtype=float)]))[:3, :3]
-
-
-def candidate_pose(params, depth: float) -> np.ndarray:
-    """cd_T_c of the parameters (X, Y, log D, a, b, psi) (m, -, rad), plane at z = depth."""
-    x, y, log_d, a, b, psi = (float(p) for p in params)
-    r = _rodrigues([a, b, 0.0]) @ _rodrigues([0.0, 0.0, psi])
-    t = np.eye(4)
-    t[:3, :3] = r
-    t[:3, 3] = np.array([x, y, depth]) - math.exp(log_d) * r[:, 2]
-    return t
-
-
-def candidate_poses(params: np.ndarray, depth: float) -> np.ndarray:
-    """(n, 4, 4) cd_T_c of (n, 6) parameters (vectorised candidate_pose)."""
-    p = np.asarray(params, dtype=float).reshape(-1, 6)
-    a, b, psi = p[:, 3], p[:, 4], p[:, 5]
-    th = np.hypot(a, b)
-    safe = np.where(th > 1e-12, th, 1.0)
-    kx, ky = np.where(th > 1e-12, a / safe, 1.0), np.where(th > 1e-12, b / safe, 0.0)
-    c, s = np.cos(th), np.sin(th)
-    # Rodrigues of the axis (kx, ky, 0)
-    r0 = np.empty((len(p), 3, 3))
-    r0[:, 0, 0] = c + kx * kx * (1 - c)
-    r0[:, 0, 1] = kx * ky * (1 - c)
-    r0[:, 0, 2] = ky * s
-    r0[:, 1, 0] = kx * ky * (1 - c)
-    r0[:, 1, 1] = c + ky * ky * (1 - c)
-    r0[:, 1, 2] = -kx * s
-    r0[:, 2, 0] = -ky * s
-    r0[:, 2, 1] = kx * s
-    r0[:, 2, 2] = c
-    cp, sp = np.cos(psi), np.sin(psi)
-    rz = np.zeros((len(p), 3, 3))
-    rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = cp, -sp, sp, cp, 1.0
-    r = r0 @ rz
-    out = np.zeros((len(p), 4, 4))
-    out[:, :3, :3] = r
-    centre = np.stack([p[:, 0], p[:, 1], np.full(len(p), depth)], axis=1)
-    out[:, :3, 3] = centre - np.exp(p[:, 2])[:, None] * r[:, :, 2]
-    out[:, 3, 3] = 1.0
-    return out
-
-
-def parameters_of(cd_T_c: np.ndarray, depth: float) -> np.ndarray:
-    """The parameters (X, Y, log D, a, b, psi) of a pose whose optical axis meets the plane."""
-    r, c = cd_T_c[:3, :3], cd_T_c[:3, 3]
-    d = r[:, 2]
-    if d[2] <= 1e-9 or c[2] >= depth:
-        raise ValueError("pose: its optical axis does not meet the plane in front of it")
-    dist = (depth - c[2]) / d[2]
-    hit = c + dist * d
-    axis = np.cross([0.0, 0.0, 1.0], d)
-    s = float(np.linalg.norm(axis))
-    th = math.atan2(s, d[2])
-    w = axis / s * th if s > 1e-12 else np.zeros(3)
-    r0 = _rodrigues(w)
-    rz = r0.T @ r
-    psi = math.atan2(rz[1, 0], rz[0, 0])
-    return np.array([hit[0], hit[1], math.log(dist), w[0], w[1], psi])
-
-
-def _scaled(camera: CameraIntrinsics, factor: float) -> np.ndarray:
-    """K of the camera's image downsampled by ``factor`` (pixel centres kept)."""
-    return np.array([[camera.px / factor, 0.0, (camera.u0 + 0.5) / factor - 0.5],
-                     [0.0, camera.py / factor, (camera.v0 + 0.5) / factor - 0.5], [0.0, 0.0, 1.0]])
-
-
-def plane_homography(cd_T_c: np.ndarray, depth: float, k_ref: np.ndarray, k_img: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) homographies reference pixel -> current pixel of poses cd_T_c (n, 4, 4)
-    of a camera over the plane z = depth of the desired frame."""
-    t = np.asarray(cd_T_c, dtype=float).reshape(-1, 4, 4)
-    rt = np.transpose(t[:, :3, :3], (0, 2, 1))
-    c = t[:, :3, 3]
-    # X_c = R^T (X_d - C) with X_d = depth (x, y, 1): M = depth R^T - R^T C e3^T
-    m = depth * rt
-    m[:, :, 2] -= np.einsum("nij,nj->ni", rt, c)
-    return k_img @ m @ np.linalg.inv(k_ref)
-
-
-#: The search's objectives, of (MI, overlap, H(Iw), H(I*)) per candidate (docs/math.md: the
-#: default by measurement).
-OBJECTIVES = {
-    "mi*sqrt(overlap)": lambda mi, ov, hi, hr: mi * np.sqrt(ov),
-    "mi": lambda mi, ov, hi, hr: mi,
-    "mi*overlap": lambda mi, ov, hi, hr: mi * ov,
-    "nmi": lambda mi, ov, hi, hr: (hi + hr) / (hi + hr - mi),
-    "ecc": lambda mi, ov, hi, hr: 2 * mi / (hi + hr),
-    "ecc*sqrt(overlap)": lambda mi, ov, hi, hr: 2 * mi / (hi + hr) * np.sqrt(ov),
-}
-
-
-@dataclass(frozen=True)
-class GlobalSearch:
-    """The candidate grid and the pattern search of GlobalMIServo.
-
-    Distances D are ``distances`` x the plane depth; tilts a disc of radius
-    ``max_tilt`` sampled every ``tilt_step``; rolls every ``roll_step`` over the full
-    turn; view points (X, Y) on a ``view_points`` x ``view_points`` grid over
-    ``view_extent`` x the desired view's half-footprint. Angles in degrees. Candidates
-    are scored by ``objective`` (MI x overlap: the score of unrelated views does not
-    grow as they see less of the reference, docs/math.md); ``keeps`` are the candidates
-    each of the four refinement stages starts from.
-    """
-
-    distances: tuple = (0.6, 0.85, 1.2, 1.7, 2.4, 3.4)
-    max_tilt: float = 80.0
-    tilt_step: float = 20.0
-    roll_step: float = 15.0
-    view_points: int = 3
-    view_extent: float = 0.5
-    coarse_width: int = 40  # reference width of the grid stage (px); the image at twice that
-    min_overlap: float = 0.3  # candidates seeing less of the reference are not scored
-    shift_step: float = 1.5  # coarse pixels between the view points of the shift grid
-    shift_extent: float = 0.75
-    objective: str = "mi*overlap"  # a key of OBJECTIVES
-    bins: int = 16  # histogram bins of the search (the law of the last stage has its own)
-    keeps: tuple = (1024, 128, 16, 2)  # candidates kept by each of the four refinement stages
-
-    def __post_init__(self) -> None:
-        if self.objective not in OBJECTIVES:
-            raise ValueError(f"objective: expected one of {', '.join(OBJECTIVES)}, got {self.objective!r}")
-        as_bins(self.bins)
-        for name in ("max_tilt", "tilt_step", "roll_step", "shift_step", "shift_extent", "view_extent"):
-            as_positive(getattr(self, name), name)
-        if not self.distances or any(not (np.isfinite(d) and d > 0) for d in self.distances):
-            raise ValueError(f"distances: expected positive factors of the depth, got {self.distances}")
-        k = tuple(self.keeps) if isinstance(self.keeps, (tuple, list)) else ()
-        if (len(k) != 4 or any(not isinstance(n, (int, np.integer)) or n < 1 for n in k)
-                or any(a < b for a, b in zip(k, k[1:]))):
-            raise ValueError(f"keeps: expected 4 non-increasing positive integers, got {self.keeps}")
-
-    def grid(self, depth: float, half_width: float, half_height: float) -> np.ndarray:
-        """The candidates (n, 6): the wide grid (every tilt, a few view points) and the
-        shift grid (no tilt, view points every ``shift_step`` coarse pixels over
-        ``shift_extent`` x the half-footprint), both over every distance and roll."""
-        log_d = np.log(np.asarray(self.distances) * depth)
-        rolls = np.radians(np.arange(-180.0, 180.0, self.roll_step))
-        n = max(int(self.view_points), 1)
-        span = np.linspace(-1.0, 1.0, n) if n > 1 else np.zeros(1)
-        step = math.radians(self.tilt_step)
-        k = int(math.floor(self.max_tilt / self.tilt_step + 1e-9))
-        tilts = np.array([(i * step, j * step) for i in range(-k, k + 1) for j in range(-k, k + 1)
-                          if math.hypot(i, j) * self.tilt_step <= self.max_tilt + 1e-9])
-        wide = _product(span * self.view_extent * half_width, span * self.view_extent * half_height, log_d,
-                        tilts, rolls)
-        pixel = half_width / (self.coarse_width / 2)  # metres per coarse pixel on the plane
-        nx = int(self.shift_extent * half_width / (self.shift_step * pixel))
-        ny = int(self.shift_extent * half_height / (self.shift_step * pixel))
-        xs = np.arange(-nx, nx + 1) * self.shift_step * pixel
-        ys = np.arange(-ny, ny + 1) * self.shift_step * pixel
-        shift = _product(xs, ys, log_d, np.zeros((1, 2)), rolls)
-        return np.concatenate([wide, shift])
-
-
-def _product(xs, ys, log_d, tilts, rolls) -> np.ndarray:
-    """Every combination of view point, distance, tilt (rows of (m, 2)) and roll, as (n, 6)."""
-    g = np.meshgrid(xs, ys, log_d, np.arange(len(tilts)), rolls, indexing="ij")
-    flat = [a.ravel() for a in g]
-    tilt = np.asarray(tilts, dtype=float)[flat[3].astype(int)]
-    return np.stack([flat[0], flat[1], flat[2], tilt[:, 0], tilt[:, 1], flat[4]], axis=1)
-
-
-def _area(image: np.ndarray, width: int) -> np.ndarray:
-    h, w = image.shape
-    size = (int(width), max(int(round(width * h / w)), 1))
-    return cv2.resize(image, size, interpolation=cv2.INTER_AREA).astype(np.float64)
-
-
-class _ImageLevels:
-    """One current image at the widths the search reads it (area-downsampled, or itself
-    where it is not wider), each with its K, made once per image and width."""
-
-    def __init__(self, image: np.ndarray, camera: CameraIntrinsics) -> None:
-        self.image, self.camera, self._at = image, camera, {}
-
-    def at(self, width: int) -> tuple[np.ndarray, np.ndarray]:
-        if width not in self._at:
-            full = self.image.shape[1]
-            img = _area(self.image, width) if width < full else self.image.astype(np.float64)
-            self._at[width] = (img, _scaled(self.camera, full / img.shape[1]))
-        return self._at[width]
 
 
 class GlobalMIServo:
@@ -247,14 +67,16 @@ class GlobalMIServo:
     gain : lambda of the default fine law (1/s).
     approach_gain : k of stage 2 (1/s); default 0.8 / dt (0.8 of the estimated error a step).
     bins : histogram bins of the default fine law.
-    fine : the law of stage 3 (``velocity``, ``mutual_information``,
-        ``reference_mutual_information``).
+    fine : the law of stage 3, a ControlLaw whose cost is MI (``velocity``, ``cost``; its
+        ``failure`` rule, if it has one, applies once it drives the camera).
     search : GlobalSearch, the candidates and the objective.
     switch_t, switch_r : the estimated error (m, deg) below which stage 3 takes over.
     track_width : reference width (px) of the re-registration in stage 2.
     dt, max_linear, max_angular : the loop's period (s) and speed limits (m/s, rad/s), so that
         the estimate moves as the camera does.
     """
+
+    name = "mi-global"
 
     def __init__(self, reference, camera: CameraIntrinsics, *, depth: float = 1.0, gain: float = 20.0,
                  approach_gain: float | None = None, bins: int = 8, fine=None, search: GlobalSearch | None = None,
@@ -396,16 +218,19 @@ class GlobalMIServo:
         scale = max(np.linalg.norm(v[:3]) / self.max_linear, np.linalg.norm(v[3:]) / self.max_angular, 1.0)
         return v / scale
 
-    def mutual_information(self, image) -> float:
-        return self.fine.mutual_information(image)
-
     def cost(self, image) -> float:
-        return self.fine.mutual_information(image)
+        """The fine law's cost (MI) at this image."""
+        return self.fine.cost(image)
 
-    @property
-    def reference_mutual_information(self) -> float:
-        return self.fine.reference_mutual_information
+    def failure(self, image, v, mi) -> str | None:
+        """The fine law's failure rule (MI collapse), once it drives the camera."""
+        rule = getattr(self.fine, "failure", None)
+        return None if self.switch_iteration is None or rule is None else rule(image, v, mi)
 
-    @property
-    def at_finest_level(self) -> bool:
-        return self.switch_iteration is not None and getattr(self.fine, "at_finest_level", True)
+    def events(self) -> dict:
+        """The hand-over (iteration and why), the search's time and MI evaluations."""
+        out = {}
+        if self.switch_iteration is not None:
+            out = {"switch_iteration": self.switch_iteration, "switch_reason": self.switch_reason}
+        return {**out, "global_search_s": self.registration_s,
+                "global_search_evaluations": self.registration_evaluations, "mi_evaluations": self.evaluations}

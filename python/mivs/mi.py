@@ -1,144 +1,43 @@
-"""Mutual information between images and the MI-based control law [DM11].
+"""The MI-based control law [DM11, Sec. IV]: one level of eq. (21).
 
 The C++ kernel (``mivs._core``) does the mathematics; this module validates
-arguments, applies the Gaussian prefilter with OpenCV and solves the 6x6
-systems of the control laws.
+arguments, applies the prefilter (``mivs.information``) and solves the 6x6 systems
+of the law. ``mivs.coarse_to_fine`` builds the ``mi`` method's ladder of levels on it.
 """
 
 from __future__ import annotations
 
 import threading
 
-import cv2
 import numpy as np
 
 from . import _core
-from ._validate import (
-    as_bins,
-    as_camera,
-    as_choice,
-    as_depth,
-    as_image,
-    as_mask,
-    as_positive,
-    same_shape,
-)
+from ._validate import as_bins, as_camera, as_choice, as_depth, as_image, as_mask, as_positive, same_shape
 from .camera import CameraIntrinsics
+from .information import (  # noqa: F401 - the functions of MI, where they were first published
+    PREFILTER_SIGMA,
+    PREFILTER_SIZE,
+    _intensity_map,
+    _prefilter_into,
+    mutual_information,
+    mutual_information_256,
+    prefilter,
+    prefilter_size,
+)
 
-__all__ = [
-    "AdaptiveGainServo",
-    "CoarseToFineServo",
-    "PREFILTER_SIGMA",
-    "PREFILTER_SIZE",
-    "MIServo",
-    "coarse_to_fine_sigmas",
-    "mutual_information",
-    "mutual_information_256",
-    "prefilter",
-]
+__all__ = ["MI_COLLAPSE", "MIServo", "mutual_information", "mutual_information_256", "prefilter"]
 
-#: Side of the Gaussian prefilter kernel, pixels [DM11, Sec. III-B-2].
-PREFILTER_SIZE = 5
-#: Standard deviation of the prefilter, pixels (the paper gives the size only).
-PREFILTER_SIGMA = 1.0
 #: Relative size below which an eigenvalue of H* counts as zero.
 HESSIAN_RANK_TOLERANCE = 1e-9
-#: Percentiles of the reference's intensities that intensity_range="auto" maps to 0 and 255.
-AUTO_RANGE_PERCENTILES = (1.0, 99.0)
-#: The narrowest intensity span (grey levels) a range may have.
-MIN_INTENSITY_SPAN = 1.0
+#: The failure rule of the MI laws: MI below this fraction of MI(I*, I*) means the images no
+#: longer share information (``MIServo.failure``).
+MI_COLLAPSE = 0.01
 
 
-def prefilter_size(sigma: float) -> int:
-    """Side of the Gaussian kernel: the paper's 5 for sigma = 1, 2 ceil(3 sigma) + 1 otherwise."""
-    return PREFILTER_SIZE if sigma == PREFILTER_SIGMA else 2 * int(np.ceil(3.0 * sigma)) + 1
-
-
-def prefilter(image: np.ndarray, sigma: float = PREFILTER_SIGMA) -> np.ndarray:
-    """Gaussian filter of a float64 image (5x5, sigma 1 px by default; replicated border).
-
-    The result is clipped to [0, 255]: the kernel's weights sum to one only up to
-    rounding, so a saturated image could otherwise come out at 255 + 3e-14.
-    """
-    return _prefilter_into(image, sigma, None)
-
-
-def _prefilter_into(image: np.ndarray, sigma: float, out: np.ndarray | None) -> np.ndarray:
-    """prefilter(image, sigma), written into `out` when it is a float64 array of the
-    image's shape (a servo's buffer), else into a new array."""
-    k = prefilter_size(sigma)
-    dst = cv2.GaussianBlur(image, (k, k), dst=out, sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REPLICATE)
-    return np.clip(dst, 0.0, 255.0, out=dst)
-
-
-def mutual_information(image, reference, bins=8, prefilter=True, mask=None) -> float:
-    """MI between two images with cubic B-spline Parzen windows [DM11, eqs. (10)-(13)].
-
-    Parameters
-    ----------
-    image, reference : array_like, shape (H, W)
-        Intensities in [0, 255] (any integer or float dtype).
-    bins : int
-        Number of histogram bins Nc in [4, 256] (paper: 8).
-    prefilter : bool
-        Apply the 5x5 Gaussian prefilter to both images first (Sec. III-B-2).
-    mask : array_like of bool, shape (H, W), optional
-        Pixels to use; all by default.
-
-    Returns
-    -------
-    float
-        MI in nats, computed over every (masked) pixel.
-
-    Raises
-    ------
-    ValueError
-        Wrong shapes, empty images, non-finite or out-of-range intensities, bad ``bins``.
-    """
-    img = as_image(image, "image")
-    ref = as_image(reference, "reference")
-    same_shape(img, ref)
-    n_bins = as_bins(bins)
-    m = as_mask(mask, img.shape)
-    if prefilter:
-        img, ref = _prefilter(img), _prefilter(ref)
-    kernel = _core.MIKernel(ref, m, px=1.0, py=1.0, u0=0.0, v0=0.0, depth=1.0, bins=n_bins, border=0)
-    return kernel.value(img)
-
-
-def mutual_information_256(image, reference) -> float:
-    """The original hard-binned MI on 256 levels (Kronecker window) [DM11, Sec. III-A].
-
-    Intensities are rounded to the nearest integer level; no prefilter.
-    """
-    img = as_image(image, "image")
-    ref = as_image(reference, "reference")
-    same_shape(img, ref)
-    return _core.mutual_information_256(img, ref)
-
-
-_prefilter = prefilter  # the name `prefilter` is also a keyword argument above
-
-
-def _intensity_map(intensity_range, reference: np.ndarray):
-    """(lo, scale) of the map I -> clip((I - lo) scale, 0, 255), or None for the identity."""
-    if intensity_range is None:
-        return None
-    if isinstance(intensity_range, str):
-        as_choice(intensity_range, "intensity_range", ("auto",))
-        lo, hi = (float(v) for v in np.percentile(reference, AUTO_RANGE_PERCENTILES))
-        if hi - lo < MIN_INTENSITY_SPAN:
-            raise ValueError(f"reference: too little texture, its {AUTO_RANGE_PERCENTILES[0]:g}th to "
-                             f"{AUTO_RANGE_PERCENTILES[1]:g}th percentile intensities span {hi - lo:.3g} grey levels")
-    else:
-        try:
-            lo, hi = (float(v) for v in intensity_range)
-        except (TypeError, ValueError):
-            raise ValueError(f"intensity_range: expected None, 'auto' or (lo, hi), got {intensity_range!r}") from None
-        if not (np.isfinite(lo) and np.isfinite(hi) and hi - lo >= MIN_INTENSITY_SPAN):
-            raise ValueError(f"intensity_range: expected finite lo < hi at least {MIN_INTENSITY_SPAN:g} apart, "
-                             f"got {intensity_range!r}")
-    return lo, 255.0 / (hi - lo)
+def collapse_reason(mi: float, reference_mi: float) -> str | None:
+    """The reason an MI law fails at an image of MI ``mi``, or None: MI below MI_COLLAPSE x MI(I*, I*)."""
+    floor = MI_COLLAPSE * reference_mi
+    return f"MI collapse (MI = {mi:.4f} < {floor:.4f})" if mi < floor else None
 
 
 def _as_damping(value) -> float:
@@ -158,7 +57,6 @@ def _as_depth_map(depth, shape):
     if not np.isfinite(d).all() or d.min() <= 0:
         raise ValueError("depth: a depth map must be finite and > 0 everywhere")
     return d
-
 
 class MIServo:
     """MI-based visual servoing towards a reference image [DM11, Sec. IV].
@@ -226,17 +124,18 @@ class MIServo:
     """
 
     HESSIANS = ("desired", "current", "approx", "none")
+    name = "mi-level"
 
     def __init__(
         self,
         reference,
         camera: CameraIntrinsics,
+        *,
         depth: float = 1.0,
         bins: int = 8,
         prefilter: bool = True,
         hessian: str = "desired",
         gain: float = 1.0,
-        *,
         mask=None,
         debias: bool = False,
         prefilter_sigma: float = PREFILTER_SIGMA,
@@ -333,6 +232,19 @@ class MIServo:
     def pixel_count(self) -> int:
         return self._kernel.pixel_count
 
+    # -- the ControlLaw interface (mivs.laws) -------------------------------------------
+
+    def cost(self, image) -> float:
+        """MI(I, I*): what the law maximises."""
+        return self.mutual_information(image)
+
+    def failure(self, image, v, mi) -> str | None:
+        """The MI laws' failure rule: MI below MI_COLLAPSE x MI(I*, I*) (the images no longer share information)."""
+        return collapse_reason(mi, self._mi_star)
+
+    def events(self) -> dict:
+        return {}
+
     # -- control law ----------------------------------------------------------------
 
     def velocity(self, image) -> np.ndarray:
@@ -416,267 +328,3 @@ class MIServo:
             f"prefilter={self.prefilter}, hessian={self.hessian_law!r}, gain={self.gain}, "
             f"debias={self.debias}, damping={self.damping})"
         )
-
-
-#: Prefilter widths (px for a 320 px wide image) of the coarse levels of CoarseToFineServo,
-#: widest first; they scale with the image width, the last level is the paper's 1 px.
-COARSE_SIGMAS = (16.0, 8.0, 4.0, 2.0)
-#: The damping mu of the coarse levels (H* + mu diag H*, see MIServo).
-COARSE_DAMPING = 0.1
-#: Histogram bins of the coarse levels (the last level keeps the paper's 8).
-COARSE_BINS = 16
-#: Move to the next finer level once its MI(I, I*) / MI(I*, I*) reaches this ...
-SWITCH_RATIO = 0.7
-#: ... or once that ratio, at least PEAK_FLOOR, has fallen at each of the last PEAK_WINDOW calls:
-#: the active level is carrying the camera past the point the finer one liked best.
-PEAK_WINDOW = 3
-PEAK_FLOOR = 0.3
-#: ... or once the active level has settled, its step below SETTLE_FRACTION of the largest it
-#: took, for SETTLE_PATIENCE calls, while the finer ratio is at least SETTLE_RATIO of the active one.
-SETTLE_FRACTION = 0.1
-SETTLE_PATIENCE = 5
-SETTLE_RATIO = 0.75
-
-
-def coarse_to_fine_sigmas(width: int) -> tuple[float, ...]:
-    """The prefilter widths of CoarseToFineServo for an image ``width`` px wide:
-    COARSE_SIGMAS scaled by width / 320, those not wider than 1 px dropped, then 1 px."""
-    coarse = [s * int(width) / 320.0 for s in COARSE_SIGMAS]
-    return (*[s for s in coarse if s > PREFILTER_SIGMA], PREFILTER_SIGMA)
-
-
-class CoarseToFineServo:
-    """Eq. (21) through a ladder of prefilter widths: the ``mi`` method of mivs.
-
-    Each level is an ``MIServo`` with its own prefilter width and its own H*,
-    computed once at the desired image; the law is eq. (21) of the active level.
-    The choices the paper leaves open, measured on the reach benchmark
-    (docs/results.md):
-
-    - *Prefilter width.* The 5x5 Gaussian of [DM11, Sec. III-B-2] makes the MI
-      peak as narrow as the texture's grain: a few centimetres at 1 m for fine
-      textures. The law starts on the widest level (``sigmas``, 16 px for a
-      320 px wide image) and ends on the paper's 1 px. A coarse level whose H* is
-      not negative definite (a texture with nothing at that scale), or whose
-      prefilter leaves no pixel inside its border, is left out (``skipped_sigmas``).
-    - *When to go finer*, from the images only, never from the pose: as soon as
-      the next level's MI reaches ``switch_ratio`` of its value at the desired
-      image, MI_k+1(I) >= switch_ratio MI_k+1(I*); or when that ratio (at least
-      ``peak_floor``) has fallen at each of the last ``peak_window`` calls; or
-      when the active level has settled (its step under ``settle_fraction`` of
-      the largest it took, ``settle_patience`` calls in a row) and the next
-      level's ratio is at least ``settle_ratio`` of the active one's. The last
-      two rules matter when the images cannot reach the reference's MI at all
-      (a shadow over half the scene halves every level's ratio at the goal),
-      where the first never fires and a coarse level, biased towards the lit
-      part, would carry the camera away.
-    - *Conditioning of H*.* The coarse levels use H* + ``damping`` diag(H*):
-      undamped, H*^-1 amplifies the nearly unobservable t_x / r_y and t_y / r_x
-      combinations, and far from the optimum the step turns towards them. The
-      last level is undamped.
-    - *Histogram.* The coarse levels use ``coarse_bins`` bins (16): with 8, the
-      coarse MI under a partial shadow is maximal away from the goal.
-    - *The task at the last level* is e = L_MI(I) - L_MI(I*) (``debias``): the
-      paper regulates L_MI to zero "since the gradient of MI is null at
-      convergence", which does not hold for MI over a fixed window (see MIServo).
-      The coarse levels regulate L_MI itself: their L_MI(I*) is large, and
-      subtracting it far from the goal drives the camera along -H*^-1 L_MI(I*).
-
-    The intensities are mapped with ``intensity_range`` ("auto": the reference's
-    1st to 99th percentiles to [0, 255]) on every level alike.
-
-    Parameters
-    ----------
-    reference, camera, depth, gain, bins, mask
-        As for MIServo (``depth`` may be a depth map); ``bins`` is the last level's.
-    sigmas : sequence of float, optional
-        Prefilter widths, widest first; by default ``coarse_to_fine_sigmas(W)``.
-    switch_ratio : float
-        In (0, 1].
-    damping : float
-        mu of the coarse levels.
-    coarse_bins : int
-        Histogram bins of the coarse levels.
-    debias : bool
-        Regulate L_MI(I) - L_MI(I*) at the last level.
-    debias_coarse : bool
-        The same at the coarse levels (off: kept for the ablation of docs/results.md).
-    intensity_range : None, "auto" or (lo, hi)
-        As for MIServo, computed once from the reference for every level.
-    peak_window, settle_fraction : int or None, float or None
-        None turns the peak rule, or the settle rule, off.
-    peak_floor, settle_patience, settle_ratio
-        As above.
-
-    Attributes
-    ----------
-    level : int
-        Index of the active level in ``levels``.
-    switch_iterations : list of int
-        The velocity calls at which the law moved to a finer level.
-    switch_rules : list of str
-        Which rule moved it each time: "ratio", "peak" or "settled".
-    """
-
-    def __init__(self, reference, camera: CameraIntrinsics, depth=1.0, gain: float = 1.0, *, sigmas=None,
-                 switch_ratio: float = SWITCH_RATIO, damping: float = COARSE_DAMPING,
-                 coarse_bins: int = COARSE_BINS, debias: bool = True, debias_coarse: bool = False,
-                 intensity_range="auto", bins: int = 8, mask=None, peak_window=PEAK_WINDOW,
-                 peak_floor: float = PEAK_FLOOR, settle_fraction=SETTLE_FRACTION,
-                 settle_patience: int = SETTLE_PATIENCE, settle_ratio: float = SETTLE_RATIO) -> None:
-        ref = as_image(reference, "reference")
-        if sigmas is None:
-            sigmas = coarse_to_fine_sigmas(ref.shape[1])
-        sigmas = tuple(as_positive(s, "sigmas") for s in sigmas)
-        if len(sigmas) == 0:
-            raise ValueError("sigmas: expected at least one prefilter width")
-        self.switch_ratio = _as_fraction(switch_ratio, "switch_ratio")
-        self.peak_window = None if peak_window is None else _as_count(peak_window, "peak_window")
-        self.peak_floor = _as_fraction(peak_floor, "peak_floor")
-        self.settle_fraction = None if settle_fraction is None else _as_fraction(settle_fraction, "settle_fraction")
-        self.settle_patience = _as_count(settle_patience, "settle_patience")
-        self.settle_ratio = _as_fraction(settle_ratio, "settle_ratio")
-        mapping = _intensity_map(intensity_range, ref)
-        fixed_range = None if mapping is None else (mapping[0], mapping[0] + 255.0 / mapping[1])
-        options = {"depth": depth, "gain": gain, "mask": mask, "intensity_range": fixed_range}
-        self.levels: list[MIServo] = []
-        self.skipped_sigmas: list[float] = []
-        for s in sigmas[:-1]:
-            try:
-                self.levels.append(MIServo(ref, camera, prefilter_sigma=s, damping=damping, debias=debias_coarse,
-                                           bins=coarse_bins, **options))
-            except ValueError as exc:  # nothing at that scale, or no pixel inside its wider border
-                if "too little texture" not in str(exc) and "no pixel left" not in str(exc):
-                    raise
-                self.skipped_sigmas.append(s)
-        self.levels.append(MIServo(ref, camera, prefilter_sigma=sigmas[-1], debias=debias, bins=bins, **options))
-        self.sigmas = tuple(level.prefilter_sigma for level in self.levels)
-        self.level = 0
-        self.iteration = 0
-        self.switch_iterations: list[int] = []
-        self.switch_rules: list[str] = []
-        self._enter_level()
-
-    def velocity(self, image) -> np.ndarray:
-        """The twist of eq. (21) at the active level, after moving to the finest level
-        that one of the three rules allows."""
-        self.iteration += 1
-        while not self.at_finest_level:
-            rule = self._finer_rule(image)
-            if rule is None:
-                break
-            self._go_finer(rule)
-        v = self.levels[self.level].velocity(image)
-        if self.settle_fraction is not None and not self.at_finest_level:
-            step = np.array([np.linalg.norm(v[:3]), np.linalg.norm(v[3:])])
-            self._largest = np.maximum(self._largest, step)
-            self._settled = self._settled + 1 if np.all(step <= self.settle_fraction * self._largest) else 0
-            if self._settled >= self.settle_patience and (
-                    self._ratio(self.level + 1, image) >= self.settle_ratio * self._ratio(self.level, image)):
-                self._go_finer("settled")  # takes effect at the next call
-        return v
-
-    def _finer_rule(self, image):
-        """"ratio" or "peak" when the next finer level should take over at this image, else None."""
-        ratio = self._ratio(self.level + 1, image)
-        self._finer_ratios.append(ratio)
-        if ratio >= self.switch_ratio:
-            return "ratio"
-        if self.peak_window is not None and ratio >= self.peak_floor:
-            past = self._finer_ratios[-self.peak_window - 1:]
-            if len(past) == self.peak_window + 1 and all(b < a for a, b in zip(past, past[1:])):
-                return "peak"
-        return None
-
-    def _go_finer(self, rule: str) -> None:
-        self.level += 1
-        self.switch_iterations.append(self.iteration)
-        self.switch_rules.append(rule)
-        self._enter_level()
-
-    def _enter_level(self) -> None:
-        self._finer_ratios: list[float] = []
-        self._largest = np.zeros(2)
-        self._settled = 0
-
-    def _ratio(self, k: int, image) -> float:
-        level = self.levels[k]
-        return level.mutual_information(image) / level.reference_mutual_information
-
-    def mutual_information(self, image) -> float:
-        """MI(I, I*) at the active level."""
-        return self.levels[self.level].mutual_information(image)
-
-    @property
-    def reference_mutual_information(self) -> float:
-        """MI(I*, I*) at the active level."""
-        return self.levels[self.level].reference_mutual_information
-
-    @property
-    def at_finest_level(self) -> bool:
-        """Whether the active level is the last (the paper's prefilter)."""
-        return self.level == len(self.levels) - 1
-
-    def __repr__(self) -> str:
-        return (f"CoarseToFineServo(sigmas={self.sigmas}, level={self.level}, switch_ratio={self.switch_ratio}, "
-                f"damping={self.levels[0].damping if len(self.levels) > 1 else 0.0})")
-
-
-def _as_fraction(value, name: str) -> float:
-    x = as_positive(value, name)
-    if x > 1.0:
-        raise ValueError(f"{name}: expected a value in (0, 1], got {value}")
-    return x
-
-
-def _as_count(value, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name}: expected a positive integer, got {value!r}")
-    return int(value)
-
-
-class AdaptiveGainServo:
-    """Eq. (21) with a gain that grows while MI increases (an addition to the paper).
-
-    The direction is the paper's, -H*^-1 L_MI^T, from ``law`` (an ``MIServo`` or a
-    ``CoarseToFineServo``); the velocity is multiplied by a factor m that grows by
-    ``up`` after each iteration that increased MI and falls by ``down`` (never
-    below 1) after one that did not, up to ``max_factor``. Far from the optimum,
-    where the Newton step with H* is a small fraction of the distance, the camera
-    then travels; near it, where MI stops increasing, m returns to 1 and the law
-    is the paper's. The rule reads the MI of the images only, never the true pose.
-    """
-
-    def __init__(self, law, up: float = 1.1, down: float = 0.5, max_factor: float = 20.0) -> None:
-        self.law = law
-        self.up = as_positive(up, "up")
-        self.down = as_positive(down, "down")
-        if self.up <= 1.0 or self.down >= 1.0:
-            raise ValueError(f"up, down: expected up > 1 > down, got {up}, {down}")
-        self.max_factor = as_positive(max_factor, "max_factor")
-        if self.max_factor < 1.0:
-            raise ValueError(f"max_factor: expected >= 1, got {max_factor}")
-        self.factor = 1.0
-        self.factors: list[float] = []
-        self._last_mi = None
-
-    def velocity(self, image) -> np.ndarray:
-        v = self.law.velocity(image)
-        mi = self.law.mutual_information(image)  # the value of this image's velocity call, reused
-        if self._last_mi is not None:
-            grew = mi > self._last_mi
-            self.factor = min(self.factor * self.up, self.max_factor) if grew else max(self.factor * self.down, 1.0)
-        self._last_mi = mi
-        self.factors.append(self.factor)
-        return self.factor * v
-
-    def mutual_information(self, image) -> float:
-        return self.law.mutual_information(image)
-
-    @property
-    def reference_mutual_information(self) -> float:
-        return self.law.reference_mutual_information
-
-    @property
-    def at_finest_level(self) -> bool:
-        return getattr(self.law, "at_finest_level", True)

@@ -22,9 +22,10 @@ from .geometry import pose_error
 from .global_mi import GlobalMIServo
 from .mi import MIServo
 from .photometric import PhotometricServo
-from .servo import StopRule, servo_loop
+from .servo import Status, StopRule, servo_loop
 from .sim.planar import fronto_parallel_pose
-from .tasks import TaskConfig, task_scene
+from .sim.session import task_scene
+from .tasks import TaskConfig
 
 __all__ = ["NavigationConfig", "learn_path", "path_positions", "run_navigation"]
 
@@ -143,8 +144,7 @@ def run_navigation(cfg: NavigationConfig, progress=None) -> dict:
                 overlays.append((k, ref, scene.render(pose)))
             if progress:
                 progress(k + 1, len(poses), et)
-            if res.reason not in ("at rest within tolerance", "at rest outside tolerance (local optimum)",
-                                  "within tolerance at the iteration limit", "iteration limit"):
+            if res.status not in (Status.AT_REST, Status.ITERATION_LIMIT):
                 break  # the gantry stopped or the law failed
     finally:
         scene.close()

@@ -7,7 +7,7 @@ import numpy as np
 from . import _core
 from ._validate import as_camera, as_choice, as_depth, as_image, as_mask, as_positive, same_shape
 from .camera import CameraIntrinsics
-from .mi import prefilter as _prefilter
+from .information import prefilter as _prefilter
 
 __all__ = ["PhotometricServo"]
 
@@ -49,16 +49,17 @@ class PhotometricServo:
     """
 
     INTERACTIONS = ("desired", "current")
+    name = "ssd"
 
     def __init__(
         self,
         reference,
         camera: CameraIntrinsics,
+        *,
         depth: float = 1.0,
         gain: float = 1.0,
         mu: float = 0.01,
         interaction: str = "desired",
-        *,
         prefilter: bool = False,
         mask=None,
         border: int = 1,
@@ -98,6 +99,9 @@ class PhotometricServo:
     def cost(self, image) -> float:
         """SSD: sum over the servo's pixels of (I - I*)^2."""
         return self._kernel.cost(self._prepare(image))
+
+    def events(self) -> dict:
+        return {}
 
     def velocity(self, image) -> np.ndarray:
         """Camera twist (6,) of the Levenberg-Marquardt law."""

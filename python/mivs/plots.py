@@ -1,4 +1,4 @@
-"""Figures of a finished task (matplotlib, headless Agg backend)."""
+"""Figures of tasks, comparisons, sweeps and navigation (matplotlib, headless Agg backend)."""
 
 from __future__ import annotations
 
@@ -16,22 +16,16 @@ def _pyplot():
     return plt
 
 
-def plot_errors(outcome, path) -> Path:
-    """Fig. 5 style: translation error components, rotation error, velocities, MI (or SSD)."""
-    return plot_history(history(outcome), outcome.config.method, path)
+def cost_label(method: str) -> str:
+    """What a method's cost is, for figures: its registry entry's label, else "cost"."""
+    from . import laws
 
-
-def history(outcome) -> dict:
-    """The per-iteration record of a task as JSON-ready lists (stored in result.json)."""
-    res = outcome.result
-    comp = res.error_components(outcome.w_T_cd)
-    return {"dt": outcome.config.dt, "error_t_m": list(map(float, res.errors_t)),
-            "error_r_deg": list(map(float, res.errors_r)), "error_components": comp.tolist(),
-            "velocity": [list(map(float, v)) for v in res.velocities], "cost": list(map(float, res.costs)),
-            "converged": bool(res.converged), "reason": res.reason}
+    return laws.get(method).cost_label if method in laws.names() else "cost"
 
 
 def plot_history(h: dict, method: str, path) -> Path:
+    """Fig. 5 style, from a task's history (result.json): translation error components,
+    rotation error, velocities, and the law's cost (MI or SSD)."""
     plt = _pyplot()
     comp = np.array(h["error_components"])
     t = np.arange(len(comp)) * h["dt"]
@@ -56,7 +50,7 @@ def plot_history(h: dict, method: str, path) -> Path:
     ax[1, 0].set(title="camera velocity", xlabel="time (s)")
     if h["cost"]:
         ax[1, 1].plot(t[: len(h["cost"])], h["cost"])
-    ax[1, 1].set(title="MI (nats)" if method.startswith("mi") or method == "hybrid" else "cost", xlabel="time (s)")
+    ax[1, 1].set(title=cost_label(method), xlabel="time (s)")
     fig.suptitle(f"{method}: {'converged' if h['converged'] else 'not converged'} ({h['reason']}); "
                  f"final {h['error_t_m'][-1] * 1e3:.3g} mm, {h['error_r_deg'][-1]:.3g} deg")
     fig.savefig(path, dpi=90)
@@ -137,12 +131,12 @@ def plot_convergence_domain(results, path, rz0=None) -> Path:
     """Fig. 9 style: initial camera centres that converged (green) or not (red), in 3-D
     and in the slices x = 0, y = 0, z = 0 of the grid, for one rz0."""
     plt = _pyplot()
-    from .sweep import STRICT, _ok, convergence_hull
+    from .table import STRICT, convergence_hull, meets
 
     rz0 = min(r["rz0"] for r in results) if rz0 is None else rz0
     rs = [r for r in results if r["rz0"] == rz0]
     pts = np.array([r["grid"] for r in rs])
-    ok = np.array([_ok(r, STRICT) for r in rs])
+    ok = np.array([meets(r, STRICT) for r in rs])
     fig = plt.figure(figsize=(14, 3.8), constrained_layout=True)
     ax = fig.add_subplot(1, 4, 1, projection="3d")
     hull = convergence_hull(pts[ok])

@@ -10,11 +10,13 @@ textures and writes the tables and the success map of docs/results.md.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
 
-from .tasks import PAPER_TASKS, TaskConfig, run_task
+from .servo import StopRule
+from .tasks import PAPER_TASKS, TaskConfig, run_task, task_stop
 
 __all__ = ["REACH_STARTS", "failure_mode", "run_case"]
 
@@ -54,6 +56,10 @@ _MODES = (
 )
 
 
+#: The settings of a task's stop rule that run_case takes beside TaskConfig's fields.
+STOP_FIELDS = tuple(f.name for f in dataclasses.fields(StopRule))
+
+
 def failure_mode(summary: dict) -> str:
     """"converged", or how a task that did not converge ended: diverged, left the
     workspace, lost the view (MI collapse: the images no longer share information),
@@ -68,11 +74,13 @@ def failure_mode(summary: dict) -> str:
 
 
 def run_case(texture, start, method: str = "mi", *, max_iter: int = 1500, **config) -> dict:
-    """One case: a JSON-ready record (converged, strict, mode, iterations, errors, time)."""
+    """One case: a JSON-ready record (converged, strict, mode, iterations, errors, time).
+    ``config``: TaskConfig fields, and settings of its stop rule (``stall_window=300``)."""
     t0 = time.perf_counter()
+    stop = {k: config.pop(k) for k in list(config) if k in STOP_FIELDS}
     cfg = TaskConfig(method=method, renderer="planar", texture=np.asarray(texture), start=tuple(start),
-                     max_iter=max_iter, **config)
-    s = run_task(cfg).summary
+                     stop=task_stop(max_iter=max_iter, **stop), **config)
+    s = run_task(cfg).summary.to_dict()
     return {"converged": s["converged"], "strict": s["final_error_t_m"] < 1e-3 and s["final_error_r_deg"] < 0.1,
             "mode": failure_mode(s), "reason": s["reason"], "iterations": s["iterations"],
             "initial_error_t_m": s["initial_error_t_m"], "initial_error_r_deg": s["initial_error_r_deg"],

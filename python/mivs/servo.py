@@ -10,12 +10,31 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from enum import Enum
 
 import numpy as np
 
 from .geometry import expm_twist, pose_error
 
-__all__ = ["Safety", "ServoResult", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]
+__all__ = ["Safety", "ServoResult", "Status", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]
+
+
+class Status(str, Enum):
+    """How a servo loop ended (``ServoResult.status``); ``ServoResult.reason`` says it in words."""
+
+    TOLERANCE = "tolerance"  # the pose error fell below the tolerance (stop_on_success)
+    AT_REST = "at rest"  # the camera stopped moving (converged or a local optimum)
+    ITERATION_LIMIT = "iteration limit"
+    DIVERGED = "diverged"  # the error grew beyond StopRule.max_error_t
+    STALLED = "stalled"  # the stall rule of a sweep
+    LEFT_WORKSPACE = "left the workspace"
+    STOPPED = "stopped"  # a TaskStopped from the scene (joint limit) or the law (features lost)
+    LAW_FAILURE = "law failure"  # the law's failure rule (e.g. MI collapse)
+    SINGULAR = "singular"  # the law's linear system had no solution
+    NON_FINITE = "non-finite"  # a velocity, cost or pose that is NaN or inf
+
+    def __str__(self) -> str:
+        return self.value
 
 
 class TaskStopped(RuntimeError):
@@ -95,8 +114,8 @@ class StopRule:
     stall_progress: float = 0.01
 
     def __post_init__(self) -> None:
-        if int(self.max_iter) < 1:
-            raise ValueError(f"max_iter: expected >= 1, got {self.max_iter}")
+        if isinstance(self.max_iter, bool) or int(self.max_iter) != self.max_iter or self.max_iter < 1:
+            raise ValueError(f"max_iter: expected a positive integer, got {self.max_iter!r}")
         if int(self.stall_window) < 0:
             raise ValueError(f"stall_window: expected >= 0 iterations, got {self.stall_window}")
         if not 0.0 <= self.stall_progress < 1.0:
@@ -125,6 +144,7 @@ class ServoResult:
 
     converged: bool = False
     reason: str = ""
+    status: Status | None = None  # how the loop ended; None while it runs
     poses: list = field(default_factory=list)  # w_T_c, initial pose first
     errors_t: list = field(default_factory=list)  # m
     errors_r: list = field(default_factory=list)  # deg
@@ -210,14 +230,15 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
         res.errors_r.append(er)
         return stop.stop_on_success and stop.success(et, er)
 
-    def finish(reason):
+    def finish(status, reason):
+        res.status = status
         res.reason = reason
         res.converged = stop.success(*res.final_error)
         return res
 
     pose = np.array(w_T_c0, dtype=float)
     if record(pose):
-        return finish("pose error below tolerance")
+        return finish(Status.TOLERANCE, "pose error below tolerance")
     still = 0
     for _ in range(stop.max_iter):
         t0 = time.perf_counter()
@@ -226,24 +247,24 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
         try:
             v = np.asarray(law.velocity(image), dtype=float)
         except np.linalg.LinAlgError as exc:
-            return finish(f"singular control law: {exc}")
+            return finish(Status.SINGULAR, f"singular control law: {exc}")
         except TaskStopped as exc:  # e.g. a feature-based law without features
-            return finish(str(exc))
+            return finish(Status.STOPPED, str(exc))
         res.ms_render.append(1e3 * (t1 - t0))
         res.ms_kernel.append(1e3 * (time.perf_counter() - t1))
         c = float(cost(image)) if cost is not None else float("nan")
         if cost is not None:
             res.costs.append(c)
         if not np.isfinite(v).all():
-            return finish("non-finite velocity")
+            return finish(Status.NON_FINITE, "non-finite velocity")
         if cost is not None and not np.isfinite(c):
-            return finish("non-finite cost")
+            return finish(Status.NON_FINITE, "non-finite cost")
         v, saturated = safety.saturate(v)
         res.events["saturated_iterations"] += int(saturated)
         if check is not None:
             reason = check(image, v, c)
             if reason:
-                return finish(reason)
+                return finish(Status.LAW_FAILURE, reason)
         res.velocities.append(v)
         try:
             with np.errstate(over="ignore", invalid="ignore"):  # checked just below
@@ -251,27 +272,28 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
         except TaskStopped as exc:
             if exc.pose is not None:
                 record(exc.pose)
-            return finish(str(exc))
+            return finish(Status.STOPPED, str(exc))
         if not np.isfinite(new_pose).all():
-            return finish("non-finite pose")
+            return finish(Status.NON_FINITE, "non-finite pose")
         step_t, step_r = pose_error(new_pose, pose)
         pose = new_pose
         if record(pose):
-            return finish("pose error below tolerance")
+            return finish(Status.TOLERANCE, "pose error below tolerance")
         if not safety.inside(pose[:3, 3]):
-            return finish("left the workspace")
+            return finish(Status.LEFT_WORKSPACE, "left the workspace")
         if res.errors_t[-1] > stop.max_error_t:
-            return finish("diverged")
+            return finish(Status.DIVERGED, "diverged")
         if stop.stalled(res.errors_t, res.errors_r):
-            return finish(f"stalled (error down by < {100 * stop.stall_progress:g} % "
+            return finish(Status.STALLED, f"stalled (error down by < {100 * stop.stall_progress:g} % "
                           f"in {stop.stall_window} iterations)")
         if progress is not None:
             progress(res.iterations, res.errors_t[-1], res.errors_r[-1])
         still = still + 1 if (step_t < stop.rest_t and step_r < stop.rest_r) else 0
         if still >= stop.patience:
             ok = stop.success(*res.final_error)
-            return finish("at rest within tolerance" if ok else "at rest outside tolerance (local optimum)")
-    res = finish("iteration limit")
+            reason = "at rest within tolerance" if ok else "at rest outside tolerance (local optimum)"
+            return finish(Status.AT_REST, reason)
+    res = finish(Status.ITERATION_LIMIT, "iteration limit")
     if res.converged:
         res.reason = "within tolerance at the iteration limit"
     return res

@@ -12,9 +12,7 @@ is reported and its task run again.
 
 from __future__ import annotations
 
-import csv
 import json
-import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -23,21 +21,26 @@ from pathlib import Path
 
 import numpy as np
 
-from .tasks import METHODS, TaskConfig, check_task, desired_pose, look_at_start, run_task, view_centre
+from . import laws
+from .protocol import desired_pose, look_at_start, view_centre
+from .table import (  # noqa: F401 - the sweep's records and tables, published here first
+    LOOSE,
+    PAPER_TABLE_I,
+    STRICT,
+    format_table,
+    load_results,
+    meets,
+    table_i,
+    wilson,
+    write_tables,
+)
+from .tasks import TaskConfig, check_task, run_task, task_stop
 
 __all__ = ["PAPER_TABLE_I", "SweepConfig", "completed_prefix", "grid_tasks", "load_results", "run_order", "run_sweep",
            "table_i"]
 
 #: Desired camera height (m): atan(2 / 1.155) = 60 degrees at the grid's x = +-2 m.
 DESIRED_DISTANCE = 1.155
-#: [DM11, Table I]: rz0 (deg) -> (convergence %, mean path length m, mean integral m^2).
-PAPER_TABLE_I = {0: (26.7, 1.06, 0.11), 10: (27.6, 1.08, 0.12), 20: (25.2, 1.11, 0.12),
-                 30: (21.0, 1.16, 0.13), 40: (12.4, 1.27, 0.14), 50: (1.8, 1.65, 0.25)}
-#: Convergence criteria on the final pose error (m, deg): ours (strict), and the loose one of later work.
-STRICT = (1e-3, 0.1)
-LOOSE = (1e-2, 1.0)
-
-
 #: The sweep protocols: image size, iteration budget and stall window (0: none).
 #: "paper" is the faithful one (the paper's image size; a task ends at rest, diverged,
 #: out of the workspace, on MI collapse or after 5000 iterations); "fast" is a quick
@@ -69,6 +72,28 @@ class SweepConfig:
     tilt: float = 0.0  # desired view turned about its x axis (deg); the starts look at what it sees
     scene: str = "plane"  # or "drape" (MuJoCo renderer)
     extra: dict = field(default_factory=dict)  # further TaskConfig fields
+
+    def validate(self) -> SweepConfig:
+        """Raises ValueError naming the first bad setting (run_sweep calls it)."""
+        laws.get(self.method)
+        self.resolved("size")  # checks the protocol
+        if not self.rz:
+            raise ValueError("rz: expected at least one angle")
+        if isinstance(self.grid, bool) or int(self.grid) != self.grid or not 1 <= self.grid <= 101:
+            raise ValueError(f"grid: expected 1 to 101 points per axis, got {self.grid}")
+        if self.max_iter is not None and not (isinstance(self.max_iter, int) and self.max_iter >= 1):
+            raise ValueError(f"max_iter: expected a positive integer, got {self.max_iter}")
+        if self.stall_window is not None and not (isinstance(self.stall_window, int) and self.stall_window >= 0):
+            raise ValueError(f"stall: expected >= 0 iterations, got {self.stall_window}")
+        if self.sample is not None and not (isinstance(self.sample, int) and self.sample >= 1):
+            raise ValueError(f"sample: expected a positive number of starts, got {self.sample}")
+        if self.size is not None and (len(self.size) != 2 or min(self.size) < 8):
+            raise ValueError(f"size: expected WxH with W, H >= 8, e.g. 320x240, got {self.size!r}")
+        return self
+
+    def task(self, start=None) -> TaskConfig:
+        """The TaskConfig of the sweep's task from ``start`` (None: the paper's nominal start)."""
+        return _task_config(self, start)
 
     def resolved(self, name: str):
         """A protocol setting (size, max_iter, stall_window): the explicit value, else the protocol's."""
@@ -146,13 +171,15 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
 
 
 def _task_config(cfg: SweepConfig, start) -> TaskConfig:
-    # at rest: < 10 um per iteration; diverged: 3x the initial error (rotation included) + 0.5 m
-    options = {"rest_t": 1e-5, "rest_r": 1e-3, "stall_window": cfg.resolved("stall_window"), "diverge_margin": 0.5,
-               "size": tuple(cfg.resolved("size")), **cfg.extra}
-    return TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, start=tuple(start),
-                      max_iter=cfg.resolved("max_iter"), distance=DESIRED_DISTANCE, debias=cfg.debias,
-                      as_printed=cfg.as_printed, tilt=cfg.tilt, scene=cfg.scene,
-                      tol_t=STRICT[0], tol_r=STRICT[1], **options)
+    # success: STRICT; at rest: < 10 um per iteration; diverged: 3x the initial error (rotation included) + 0.5 m
+    stop = task_stop(max_iter=cfg.resolved("max_iter"), tol_t=STRICT[0], tol_r=STRICT[1], rest_t=1e-5, rest_r=1e-3,
+                     stall_window=cfg.resolved("stall_window"))
+    options = {"diverge_margin": 0.5, "size": tuple(cfg.resolved("size")), **cfg.extra}
+    if start is not None:
+        options["start"] = tuple(start)
+    return TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, stop=stop,
+                      distance=DESIRED_DISTANCE, debias=cfg.debias, as_printed=cfg.as_printed, tilt=cfg.tilt,
+                      scene=cfg.scene, **options)
 
 
 def run_one(cfg: SweepConfig, task: dict) -> dict:
@@ -171,7 +198,7 @@ def run_one(cfg: SweepConfig, task: dict) -> dict:
     except ValueError as exc:  # a bug, not an outcome: kept in the record, the sweep goes on
         return {**record, "converged": False, "reason": f"error during the task: {exc}", "iterations": 0,
                 "timing": {"task_s": time.perf_counter() - t0}}
-    s = out.summary
+    s = out.summary.to_dict()
     keys = ("converged", "reason", "iterations", "initial_error_t_m", "initial_error_r_deg", "final_error_t_m",
             "final_error_r_deg", "path_length_m", "geodesic_integral_m2", "initial_visible_fraction")
     # timings vary from run to run; everything else is identical whatever the workers and backend
@@ -194,23 +221,6 @@ def timing_summary(results) -> dict:
     per_iter = 1e3 * task_s / iters
     return {"tasks": len(timed), "s_per_task": task_s / len(timed), "iterations": iters / len(timed),
             "ms_per_iteration": per_iter, "render_ms": render, "law_ms": law, "other_ms": per_iter - render - law}
-
-
-def load_results(path) -> tuple[dict, list[str]]:
-    """Good records by id, and a description of each bad line (kept out)."""
-    good, bad = {}, []
-    p = Path(path)
-    if not p.exists():
-        return good, bad
-    for n, line in enumerate(p.read_text().splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            rec = json.loads(line)
-            good[rec["id"]] = rec
-        except (json.JSONDecodeError, KeyError, TypeError) as exc:
-            bad.append(f"line {n}: {type(exc).__name__}")
-    return good, bad
 
 
 def _append(path: Path, record: dict) -> None:
@@ -241,16 +251,14 @@ def _ray_run(cfg, todo, address, on_result):
 def compare_sweeps(a: list[dict], b: list[dict]) -> dict:
     """Per-task agreement of two sweeps over the same grid (e.g. planar vs MuJoCo)."""
     bb = {r["id"]: r for r in b}
-    same = [(_ok(r, STRICT) == _ok(bb[r["id"]], STRICT)) for r in a if r["id"] in bb]
+    same = [(meets(r, STRICT) == meets(bb[r["id"]], STRICT)) for r in a if r["id"] in bb]
     return {"tasks": len(same), "agreement_pct": 100.0 * sum(same) / max(len(same), 1)}
 
 
 def run_sweep(cfg: SweepConfig, out_dir, *, workers: int = 1, backend: str = "local", address=None,
               progress=None) -> dict:
     """Runs (or resumes) a sweep; returns {"results": [...], "table": [...], "bad_lines": [...]}."""
-    if cfg.method not in METHODS:
-        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {cfg.method!r}")
-    cfg.resolved("size")  # checks the protocol
+    cfg.validate()
     if backend not in ("local", "ray"):
         raise ValueError(f"backend: expected 'local' or 'ray', got {backend!r}")
     if int(workers) < 1:
@@ -314,103 +322,3 @@ def _pool_run(cfg, todo, workers, on_result):
                                    "start": task["start"], "converged": False,
                                    "reason": "worker died twice", "iterations": 0})
         queue = retry
-
-
-def _ok(rec, crit) -> bool:
-    return rec.get("iterations", 0) > 0 and "final_error_t_m" in rec and \
-        rec["final_error_t_m"] < crit[0] and rec["final_error_r_deg"] < crit[1]
-
-
-def _mean(records, key) -> float:
-    return float(np.mean([r[key] for r in records])) if records else float("nan")
-
-
-def convergence_hull(points):
-    """scipy.spatial.ConvexHull of the converged initial camera centres (the blue
-    volume of Fig. 9a), or None with fewer than 4 points not in one plane (or
-    without scipy, which comes with the ``sim`` extra)."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 3)
-    if len(pts) < 4 or np.linalg.matrix_rank(pts[1:] - pts[0], tol=1e-9) < 3:
-        return None
-    try:
-        from scipy.spatial import ConvexHull
-    except ImportError:
-        return None
-    return ConvexHull(pts)
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson interval of a binomial proportion k / n, in %."""
-    if n == 0:
-        return math.nan, math.nan
-    p, d = k / n, 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / d
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return 100 * (centre - half), 100 * (centre + half)
-
-
-#: The ball around the desired pose over which table_i also reports the convergence ratio (m).
-NEAR_RADIUS = 1.0
-
-
-def table_i(results) -> list[dict]:
-    """Per rz0: convergence ratios (strict with its 95 % interval, loose, 10 % of the
-    initial error, strict within NEAR_RADIUS of the goal), mean path length and geodesic
-    integral and mean final error over the (strictly) converged runs, convex hull."""
-    rows = []
-    for rz in sorted({r["rz0"] for r in results}):
-        rs = [r for r in results if r["rz0"] == rz]
-        conv = [r for r in rs if _ok(r, STRICT)]
-        near = [r for r in rs if "grid" in r and float(np.linalg.norm(r["grid"])) <= NEAR_RADIUS + 1e-9]
-        lo, hi = wilson(len(conv), len(rs))
-        tenth = [r for r in rs if r.get("iterations", 0) > 0 and "final_error_t_m" in r
-                 and r["final_error_t_m"] < 0.1 * r["initial_error_t_m"]]
-        paper = PAPER_TABLE_I.get(int(rz), (math.nan, math.nan, math.nan))
-        hull = convergence_hull([r["grid"] for r in conv if "grid" in r])
-        volume = hull.volume if hull is not None else math.nan
-        rows.append({
-            "rz0_deg": rz, "tasks": len(rs),
-            "convergence_pct": 100.0 * len(conv) / len(rs),
-            "convergence_ci_low_pct": lo, "convergence_ci_high_pct": hi,
-            "convergence_loose_pct": 100.0 * sum(_ok(r, LOOSE) for r in rs) / len(rs),
-            "near_tasks": len(near),
-            "convergence_near_pct": 100.0 * sum(_ok(r, STRICT) for r in near) / len(near) if near else math.nan,
-            "convergence_tenth_pct": 100.0 * len(tenth) / len(rs),
-            "path_length_m": _mean(conv, "path_length_m"),
-            "geodesic_integral_m2": _mean(conv, "geodesic_integral_m2"),
-            "final_error_t_mm": 1e3 * _mean(conv, "final_error_t_m"),
-            "final_error_r_deg": _mean(conv, "final_error_r_deg"),
-            "iterations": _mean(conv, "iterations"),
-            # the paper: "a sphere ... with a radius of about 1 m"
-            "hull_volume_m3": volume, "hull_radius_m": (3.0 * volume / (4.0 * math.pi)) ** (1.0 / 3.0),
-            "paper_convergence_pct": paper[0], "paper_path_length_m": paper[1], "paper_geodesic_integral_m2": paper[2],
-        })
-    return rows
-
-
-def format_table(rows) -> str:
-    head = ("| rz0 (deg) | tasks | convergence % (paper) | 95 % interval | loose 1 cm/1 deg % | 10 % of initial % | "
-            f"within {NEAR_RADIUS:g} m % | path length m (paper) | integral m^2 (paper) | final error mm, deg | "
-            "iterations | hull m^3 (radius m) |")
-    lines = [head, "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lo, hi = r["convergence_ci_low_pct"], r["convergence_ci_high_pct"]
-        lines.append(f"| {r['rz0_deg']:.0f} | {r['tasks']} | "
-                     f"{r['convergence_pct']:.1f} ({r['paper_convergence_pct']}) | {lo:.1f}-{hi:.1f} | "
-                     f"{r['convergence_loose_pct']:.1f} | {r['convergence_tenth_pct']:.1f} | "
-                     f"{r['convergence_near_pct']:.1f} ({r['near_tasks']}) | "
-                     f"{r['path_length_m']:.2f} ({r['paper_path_length_m']}) | "
-                     f"{r['geodesic_integral_m2']:.3f} ({r['paper_geodesic_integral_m2']}) | "
-                     f"{r['final_error_t_mm']:.3f}, {r['final_error_r_deg']:.3f} | {r['iterations']:.0f} | "
-                     f"{r['hull_volume_m3']:.2f} ({r['hull_radius_m']:.2f}) |")
-    return "\n".join(lines) + "\n"
-
-
-def write_tables(rows, out_dir) -> None:
-    out = Path(out_dir)
-    (out / "table_i.json").write_text(json.dumps(rows, indent=2) + "\n")
-    (out / "table_i.md").write_text(format_table(rows))
-    with (out / "table_i.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["rz0_deg"])
-        w.writeheader()
-        w.writerows(rows)

@@ -5,8 +5,9 @@ printed, where that law only creeps."""
 import mivs
 import numpy as np
 import pytest
+from mivs.protocol import look_at_start
 from mivs.sweep import DESIRED_DISTANCE
-from mivs.tasks import PAPER_TASKS, TaskConfig, look_at_start, run_task
+from mivs.tasks import PAPER_TASKS, TaskConfig, run_task, task_stop
 
 # 1 m left and 1 m up of the desired pose, looking at the target: eq. (21) creeps
 # (measured: 0.98 m from the goal after 3000 iterations)
@@ -14,7 +15,9 @@ DIAGONAL = look_at_start(DESIRED_DISTANCE, (-1.0, -1.0, DESIRED_DISTANCE), 0.0)
 
 
 class ScriptedLaw:
-    """Unit velocities and a scripted MI sequence."""
+    """A ControlLaw of unit velocities whose cost (MI) follows a script."""
+
+    name = "scripted"
 
     def __init__(self, values):
         self.values = iter(values)
@@ -24,7 +27,7 @@ class ScriptedLaw:
         self.mi = next(self.values)
         return np.ones(6)
 
-    def mutual_information(self, image):
+    def cost(self, image):
         return self.mi
 
 
@@ -42,9 +45,9 @@ def test_bad_schedules_are_refused(kw, match):
 
 
 def _run(method, start, **kw):
-    cfg = TaskConfig(method=method, renderer="planar", start=start, max_iter=kw.pop("max_iter", 300),
-                     stall_window=300, diverge_margin=0.5, **kw)
-    return run_task(cfg).summary
+    cfg = TaskConfig(method=method, renderer="planar", start=start,
+                     stop=task_stop(max_iter=kw.pop("max_iter", 300), stall_window=300), diverge_margin=0.5, **kw)
+    return run_task(cfg).summary.to_dict()
 
 
 def test_adaptive_gain_converges_on_the_nominal_task():

@@ -1,6 +1,7 @@
 """SIFT IBVS, the hybrid law, and the comparison of Section VI-B."""
 
 import json
+from dataclasses import replace
 
 import cv2
 import mivs
@@ -8,6 +9,7 @@ import mivs.sim
 import mivs.textures
 import numpy as np
 import pytest
+from mivs import laws
 from mivs.baselines import (
     MIN_MATCHES,
     SIMULATED_CONTRAST,
@@ -18,15 +20,15 @@ from mivs.baselines import (
 )
 from mivs.cli import main
 from mivs.servo import TaskStopped
-from mivs.tasks import METHODS, PAPER_TASKS, TaskConfig, run_comparison, run_task
+from mivs.tasks import PAPER_TASKS, TaskConfig, run_comparison, run_task, task_stop
 
 EASY = (0.03, -0.02, 0.02, 2.0, -2.0, 3.0)
 
 
 @pytest.mark.parametrize("method", ["mi", "ssd", "sift", "hybrid"])
 def test_each_method_converges_on_an_easy_task(method):
-    out = run_task(TaskConfig(method=method, renderer="planar", start=EASY, max_iter=300))
-    s = out.summary
+    out = run_task(TaskConfig(method=method, renderer="planar", start=EASY, stop=task_stop(max_iter=300)))
+    s = out.summary.to_dict()
     assert s["converged"], s["reason"]
     assert s["final_error_t_m"] < 1e-3 and s["final_error_r_deg"] < 0.1
 
@@ -52,9 +54,10 @@ def test_sift_matches_are_reproducible():
 
 
 def test_hybrid_switches_to_mi_and_records_when():
-    out = run_task(TaskConfig(method="hybrid", renderer="planar", start=PAPER_TASKS["nominal"], max_iter=300))
-    switch = out.summary["events"]["switch_iteration"]
-    assert 1 < switch < out.summary["iterations"]
+    out = run_task(TaskConfig(method="hybrid", renderer="planar", start=PAPER_TASKS["nominal"],
+                              stop=task_stop(max_iter=300)))
+    switch = out.summary.to_dict()["events"]["switch_iteration"]
+    assert 1 < switch < out.summary.to_dict()["iterations"]
     law = HybridServo(out.desired, out.camera, gain=0.8)
     assert law.switch_iteration is None
 
@@ -64,11 +67,11 @@ def test_under_split_lighting_mi_converges_and_ssd_does_not_reach_its_accuracy()
     pytest.importorskip("mujoco")
     # the coarse levels are slowed by the shadow: the mi law needs about 450 iterations here,
     # eq. (21) as printed about 130 (docs/results.md)
-    cfg = TaskConfig(perturb="split", start=PAPER_TASKS["nominal"], max_iter=600)
+    cfg = TaskConfig(perturb="split", start=PAPER_TASKS["nominal"], stop=task_stop(max_iter=600))
     mi, ssd = run_comparison(cfg, methods=("mi", "ssd"))
-    assert mi.summary["converged"], mi.summary["reason"]
-    assert ssd.summary["final_error_t_m"] > 10 * mi.summary["final_error_t_m"]
-    assert not ssd.summary["converged"]
+    assert mi.summary.to_dict()["converged"], mi.summary.to_dict()["reason"]
+    assert ssd.summary.to_dict()["final_error_t_m"] > 10 * mi.summary.to_dict()["final_error_t_m"]
+    assert not ssd.summary.to_dict()["converged"]
 
 
 def test_compare_writes_its_outputs(tmp_path, capsys):
@@ -76,10 +79,10 @@ def test_compare_writes_its_outputs(tmp_path, capsys):
                "--out", str(tmp_path)])
     assert rc == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
-    for method in METHODS:  # the paper's four and ours
+    for method in laws.names():  # the paper's four and ours
         assert {"converged", "reason", "iterations", "final_error_t_m", "final_error_r_deg", "path_length_m",
                 "geodesic_integral_m2"} <= set(summary[method])
-    assert (tmp_path / "summary.md").read_text().count("\n") == 2 + len(METHODS)
+    assert (tmp_path / "summary.md").read_text().count("\n") == 2 + len(laws.names())
     assert (tmp_path / "comparison.png").stat().st_size > 0
     assert "| sift |" in capsys.readouterr().out
 
@@ -92,8 +95,8 @@ OBLIQUE = (1.4, -1.8, -0.4)
 
 
 def _oblique_case():
+    from mivs.protocol import desired_pose, look_at_start
     from mivs.sweep import DESIRED_DISTANCE
-    from mivs.tasks import desired_pose, look_at_start
 
     cam = mivs.CameraIntrinsics.from_fovy(60, 320, 240)
     scene = mivs.sim.PlanarScene(mivs.textures.load_texture("coffee"), 2.4, cam)
@@ -169,8 +172,8 @@ def test_mi_hybrid_converges_where_mi_and_the_papers_hybrid_fail():
 
 
 def test_mi_hybrid_converges_where_mi_does():
-    mi, ours = (run_task(TaskConfig(method=m, renderer="planar", start=PAPER_TASKS["nominal"], max_iter=300)).summary
-                for m in ("mi", "mi-hybrid"))
+    cfg = TaskConfig(renderer="planar", start=PAPER_TASKS["nominal"], stop=task_stop(max_iter=300))
+    mi, ours = (run_task(replace(cfg, method=m)).summary.to_dict() for m in ("mi", "mi-hybrid"))
     assert mi["converged"] and ours["converged"], (mi["reason"], ours["reason"])
     # the same final stage: eq. (21) ends at the same MI optimum
     assert abs(ours["final_error_t_m"] - mi["final_error_t_m"]) < 1e-4

@@ -67,6 +67,11 @@ def test_a_diverging_task_is_a_result_not_an_error(tmp_path):
         (["sweep", "--stall", "-1", "--grid", "1"], "stall"),
         (["sweep", "--size", "320by240", "--grid", "1"], "size"),
         (["sweep", "--size", "4x4", "--grid", "1"], "size"),
+        (["servo", "--bins", "3", "--renderer", "planar"], "bins"),
+        (["servo", "--prefilter-sigma", "-1", "--renderer", "planar"], "prefilter_sigma"),
+        (["servo", "--method", "ssd", "--hessian", "current", "--renderer", "planar"], "law_options"),
+        (["servo", "--hessian", "newton"], "invalid choice"),
+        (["sweep", "--bins", "300", "--grid", "1"], "bins"),
         (["fly"], "invalid choice"),
     ],
 )
@@ -96,3 +101,31 @@ def test_info_names_the_version_and_the_kernel_path(capsys):
     assert f"mivs {mivs.__version__}" in out
     assert f"kernel path: {_core.PATH}" in out
     assert "MUJOCO_GL=" in out and "threads:" in out
+
+
+def test_the_kernel_options_reach_the_law_and_the_result(tmp_path):
+    out = tmp_path / "run"
+    rc = main(["servo", "--renderer", "planar", "--max-iter", "3", "--bins", "16", "--hessian", "current",
+               "--prefilter-sigma", "1.5", "--out", str(out)])
+    assert rc == 0
+    config = json.loads((out / "result.json").read_text())["config"]
+    assert config["bins"] == 16 and config["law_options"] == {"prefilter_sigma": 1.5, "hessian": "current"}
+    # the defaults leave the configuration as it was: no law options recorded
+    rc = main(["servo", "--renderer", "planar", "--max-iter", "1", "--out", str(tmp_path / "plain")])
+    assert json.loads((tmp_path / "plain" / "result.json").read_text())["config"]["law_options"] == {}
+
+
+def test_run_to_writes_what_mivs_servo_writes(tmp_path):
+    from mivs.report import run_to
+    from mivs.tasks import PAPER_TASKS, TaskConfig, task_stop
+
+    assert main(["servo", "--renderer", "planar", "--max-iter", "30", "--out", str(tmp_path / "cli")]) == 0
+    run_to(TaskConfig(renderer="planar", start=PAPER_TASKS["nominal"], stop=task_stop(max_iter=30)),
+           tmp_path / "lib")
+    assert sorted(p.name for p in (tmp_path / "cli").iterdir()) == sorted(p.name for p in (tmp_path / "lib").iterdir())
+
+    def untimed(d):
+        r = json.loads((tmp_path / d / "result.json").read_text())
+        return {k: v for k, v in r.items() if not k.startswith("ms_per_iteration")}
+
+    assert untimed("cli") == untimed("lib")

@@ -7,18 +7,19 @@ import mivs.sim
 import mivs.textures
 import numpy as np
 import pytest
-from mivs.mi import COARSE_BINS, COARSE_DAMPING, coarse_to_fine_sigmas
+from mivs.coarse_to_fine import COARSE_BINS, COARSE_DAMPING, coarse_to_fine_sigmas
 from mivs.sim.common import SPLIT_SHADOW
 from mivs.sweep import DESIRED_DISTANCE
-from mivs.tasks import PAPER_TASKS, TaskConfig, run_task
+from mivs.tasks import PAPER_TASKS, TaskConfig, run_task, task_stop
 
 ZOOM_OUT = (0.0, 0.0, -0.5, 0.0, 0.0, 0.0)  # 0.5 m higher than the desired pose
 REACH_STARTS_X01 = (0.1, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 def _run(start, **kw):
-    return run_task(TaskConfig(method="mi", renderer="planar", start=start, max_iter=kw.pop("max_iter", 300),
-                               **kw)).summary
+    return run_task(TaskConfig(method="mi", renderer="planar", start=start,
+                               stop=task_stop(max_iter=kw.pop("max_iter", 300)),
+                               **kw)).summary.to_dict()
 
 
 def test_mi_converges_on_the_nominal_task_through_every_level():

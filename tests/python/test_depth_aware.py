@@ -55,9 +55,10 @@ def test_bad_depth_maps_are_refused(camera):
 
 
 def _task(method, start, **kw):
-    from mivs.tasks import TaskConfig, run_task
+    from mivs.tasks import TaskConfig, run_task, task_stop
 
-    return run_task(TaskConfig(method=method, renderer="planar", start=start, max_iter=300, **kw)).summary
+    cfg = TaskConfig(method=method, renderer="planar", start=start, stop=task_stop(max_iter=300), **kw)
+    return run_task(cfg).summary.to_dict()
 
 
 def test_depth_aware_mi_converges_where_eq21_does():
@@ -82,8 +83,9 @@ def test_depth_aware_mi_converges_on_a_tilted_plane_where_eq21_diverges():
 
 
 def test_tilted_tasks_look_at_what_the_desired_view_sees():
+    from mivs.protocol import desired_pose, view_centre
     from mivs.sweep import SweepConfig, grid_tasks
-    from mivs.tasks import TaskConfig, desired_pose, view_centre
+    from mivs.tasks import TaskConfig
 
     w_T_cd = desired_pose(1.0, 30.0)
     assert view_centre(w_T_cd) == pytest.approx((0.0, np.tan(np.radians(30.0))))

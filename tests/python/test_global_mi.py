@@ -1,6 +1,7 @@
 """mi-global: the batched warped MI of the C++ kernel, the candidate geometry and the global search."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from mivs.geometry import pose_error, pose_from_offset
 from mivs.global_mi import GlobalMIServo, GlobalSearch, candidate_pose, candidate_poses, parameters_of, plane_homography
 from mivs.reach import REACH_STARTS, run_case
 from mivs.sim.planar import PlanarScene, fronto_parallel_pose
-from mivs.tasks import TaskConfig, check_task, run_task
+from mivs.tasks import TaskConfig, check_task, run_task, task_stop
 from mivs.textures import load_texture
 
 #: The first SIFT-less start of benchmarks/multimodal.py (seed 0): 0.127 m, 21.9 deg away.
@@ -220,11 +221,11 @@ def test_a_multimodal_task_sift_fails_converges_with_mi_global():
     benchmarks/multimodal.py): SIFT finds no match at the start, `mi-global` converges."""
     start = MULTIMODAL_START
     cfg = TaskConfig(method="sift", renderer="planar", texture="satellite_mediterranean",
-                     reference_texture="map_mediterranean", start=start, max_iter=300)
-    sift = run_task(cfg).summary
+                     reference_texture="map_mediterranean", start=start, stop=task_stop(max_iter=300))
+    sift = run_task(cfg).summary.to_dict()
     assert not sift["converged"] and "too few SIFT matches" in sift["reason"], sift["reason"]
     cfg.method = "mi-global"
-    ours = run_task(cfg).summary
+    ours = run_task(cfg).summary.to_dict()
     assert ours["converged"], ours["reason"]
     assert ours["initial_error_t_m"] > 0.1 and ours["initial_error_r_deg"] > 20.0
 
@@ -234,9 +235,9 @@ def test_the_reference_texture_renders_the_desired_image():
     camera = CameraIntrinsics.from_fovy(cfg.fovy, *cfg.size)
     scene = PlanarScene(load_texture("map_mediterranean"), cfg.width_m, camera, cfg.size)
     want = scene.render(fronto_parallel_pose(cfg.distance))
-    out = run_task(TaskConfig(**{**cfg.__dict__, "max_iter": 1, "method": "ssd"}))
+    out = run_task(replace(cfg, stop=task_stop(max_iter=1), method="ssd"))
     np.testing.assert_array_equal(out.desired, want)
-    assert out.summary["config"]["reference_texture"] == "map_mediterranean"
+    assert out.summary.to_dict()["config"]["reference_texture"] == "map_mediterranean"
     with pytest.raises(ValueError, match="reference_texture: no such file"):
         check_task(TaskConfig(reference_texture="no/such/map.png"))
 

@@ -10,10 +10,11 @@ import mivs.sim
 import mivs.textures
 import numpy as np
 import pytest
+from mivs.laws import SSD_CHOICES
 from mivs.reach import REACH_STARTS, failure_mode, run_case
 from mivs.servo import Safety, StopRule, servo_loop
 from mivs.sweep import PROTOCOLS, SweepConfig, grid_tasks, sample_indices, table_i
-from mivs.tasks import SSD_CHOICES, TaskConfig, divergence_bound, run_task
+from mivs.tasks import TaskConfig, divergence_bound, run_task, task_stop
 
 
 @pytest.fixture(scope="module")
@@ -112,9 +113,9 @@ def test_a_pure_turn_that_detours_converges():
     """From a 10 degree turn on the camera texture, eq. (21) as printed swings 16 cm to the
     side before it converges: the old bound, 3 x 0 m + 0.1 m, called that diverged."""
     out = run_task(TaskConfig(method="mi", renderer="planar", texture="camera", start=REACH_STARTS["rz 10"],
-                              max_iter=400, as_printed=True))
+                              stop=task_stop(max_iter=400), as_printed=True))
     assert max(out.result.errors_t) > 0.1
-    assert out.summary["converged"], out.summary["reason"]
+    assert out.summary.to_dict()["converged"], out.summary.to_dict()["reason"]
 
 
 def test_the_faithful_protocol_is_the_default():

@@ -106,11 +106,11 @@ def test_results_do_not_depend_on_opencv_threads():
 
 @pytest.mark.parametrize("renderer", ["planar", pytest.param("mujoco", marks=pytest.mark.sim)])
 def test_a_task_run_twice_gives_identical_numbers(renderer):
-    from mivs.tasks import PAPER_TASKS, TaskConfig, run_task
+    from mivs.tasks import PAPER_TASKS, TaskConfig, run_task, task_stop
 
     keys = ("iterations", "final_error_t_m", "final_error_r_deg", "path_length_m", "geodesic_integral_m2", "reason")
-    runs = [run_task(TaskConfig(renderer=renderer, start=PAPER_TASKS["nominal"], max_iter=40)).summary
-            for _ in range(2)]
+    cfg = TaskConfig(renderer=renderer, start=PAPER_TASKS["nominal"], stop=task_stop(max_iter=40))
+    runs = [run_task(cfg).summary.to_dict() for _ in range(2)]
     assert [r[k] for k in keys for r in runs[:1]] == [r[k] for k in keys for r in runs[1:]]
 
 

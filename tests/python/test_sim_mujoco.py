@@ -9,7 +9,7 @@ import mivs  # noqa: E402
 from mivs.geometry import rotation_angle_deg  # noqa: E402
 from mivs.sim import PlanarScene, fronto_parallel_pose  # noqa: E402
 from mivs.sim.mujoco_scene import GantryScene, JointLimitError  # noqa: E402
-from mivs.tasks import PAPER_TASKS, TaskConfig, run_task  # noqa: E402
+from mivs.tasks import PAPER_TASKS, TaskConfig, run_task, task_stop  # noqa: E402
 from mivs.textures import load_texture  # noqa: E402
 
 pytestmark = pytest.mark.sim
@@ -129,8 +129,8 @@ def test_drape_has_the_relief_of_the_paper(texture):
 
 
 def test_nominal_task_converges_in_mujoco():
-    out = run_task(TaskConfig(method="mi", start=PAPER_TASKS["nominal"], max_iter=300))
-    s = out.summary
+    out = run_task(TaskConfig(method="mi", start=PAPER_TASKS["nominal"], stop=task_stop(max_iter=300)))
+    s = out.summary.to_dict()
     assert s["initial_error_t_m"] > 0.15 and s["initial_error_r_deg"] > 10
     assert s["converged"], s["reason"]
     assert s["final_error_t_m"] < 1e-3 and s["final_error_r_deg"] < 0.1
@@ -138,10 +138,10 @@ def test_nominal_task_converges_in_mujoco():
 
 
 def test_mi_converges_under_moving_lights_in_mujoco():
-    out = run_task(TaskConfig(method="mi", start=PAPER_TASKS["lights"], perturb="lights", max_iter=400))
-    assert out.summary["converged"], out.summary["reason"]
+    out = run_task(TaskConfig(method="mi", start=PAPER_TASKS["lights"], perturb="lights", stop=task_stop(max_iter=400)))
+    assert out.summary.to_dict()["converged"], out.summary.to_dict()["reason"]
 
 
 def test_a_start_that_sees_nothing_of_the_reference_is_refused():
     with pytest.raises(ValueError, match="start: the desired view is not visible"):
-        run_task(TaskConfig(start=(2.5, 0, 0, 0, 0, 0), max_iter=5))
+        run_task(TaskConfig(start=(2.5, 0, 0, 0, 0, 0), stop=task_stop(max_iter=5)))

@@ -5,6 +5,7 @@ import os
 import signal
 
 import mivs.sweep as sweep
+import mivs.table as table
 import numpy as np
 import pytest
 from mivs.cli import main
@@ -114,10 +115,10 @@ def test_sweep_cli(tmp_path, capsys):
 
 def test_convergence_hull_of_known_shapes():
     cube = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-0.5, 0.5)], dtype=float)
-    hull = sweep.convergence_hull(np.vstack([cube, [[0.0, 0.0, 0.0]]]))  # an inner point changes nothing
+    hull = table.convergence_hull(np.vstack([cube, [[0.0, 0.0, 0.0]]]))  # an inner point changes nothing
     assert hull.volume == pytest.approx(4.0)
-    assert sweep.convergence_hull(cube[:3]) is None  # too few points
-    assert sweep.convergence_hull(cube[cube[:, 2] > 0]) is None  # all in one plane
+    assert table.convergence_hull(cube[:3]) is None  # too few points
+    assert table.convergence_hull(cube[cube[:, 2] > 0]) is None  # all in one plane
     recs = [{"id": str(k), "rz0": 0.0, "grid": list(p), "iterations": 5, "initial_error_t_m": 1.0,
              "final_error_t_m": 1e-5, "final_error_r_deg": 1e-3, "path_length_m": 1.0, "geodesic_integral_m2": 0.1}
             for k, p in enumerate(cube)]

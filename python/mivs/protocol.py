@@ -1,0 +1,84 @@
+"""The paper's task geometry: desired poses, start offsets, and the Section V-A starts.
+
+A start is an offset of the desired pose in its own camera frame, 'tx ty tz rx ry
+rz' (m, deg; ``geometry.pose_from_offset``). ``look_at_start`` builds the starts of
+[DM11, Sec. VI-A]: a camera at a position looking at a point of the plane, turned
+about its optical axis.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from .geometry import pose_from_offset
+from .sim.common import DRAPE_RELIEF
+from .sim.planar import fronto_parallel_pose
+
+__all__ = ["PAPER_TASKS", "desired_pose", "look_at_start", "parse_start", "view_centre"]
+
+
+def parse_start(text) -> tuple[float, ...]:
+    """'tx ty tz rx ry rz' (m, deg) -> 6 floats; raises ValueError naming --start."""
+    if isinstance(text, str):
+        parts = text.replace(",", " ").split()
+    else:
+        parts = list(text)
+    try:
+        values = tuple(float(p) for p in parts)
+    except (TypeError, ValueError):
+        raise ValueError(f"start: expected 6 numbers 'tx ty tz rx ry rz', got {text!r}") from None
+    if len(values) != 6 or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"start: expected 6 finite numbers 'tx ty tz rx ry rz', got {text!r}")
+    return values
+
+
+def desired_pose(distance: float, tilt_deg: float = 0.0, scene: str = "plane") -> np.ndarray:
+    """w_T_cd of a task: ``distance`` above the surface (its mean for the drape), looking
+    straight down, then turned by ``tilt_deg`` about its own x axis (a plane seen obliquely)."""
+    height = distance + (DRAPE_RELIEF / 2 if scene == "drape" else 0.0)
+    w_T_cd = fronto_parallel_pose(height)
+    return pose_from_offset(w_T_cd, [0.0, 0.0, 0.0, tilt_deg, 0.0, 0.0]) if tilt_deg else w_T_cd
+
+
+def view_centre(w_T_c: np.ndarray) -> tuple[float, float]:
+    """Where the optical axis of w_T_c meets the plane z = 0 (world x, y)."""
+    c, d = w_T_c[:3, 3], w_T_c[:3, 2]
+    if d[2] * c[2] >= 0:
+        raise ValueError("tilt: the optical axis does not meet the plane")
+    p = c - c[2] / d[2] * d
+    return float(p[0]), float(p[1])
+
+
+def look_at_start(distance, position, rz_deg, target=(0.0, 0.0), w_T_cd=None) -> tuple[float, ...]:
+    """Start offset (camera frame of the desired pose, m and deg) of a camera at
+    ``position`` (world, m) looking at ``target`` on the plane, turned by ``rz_deg``
+    about its optical axis: the protocol of [DM11, Sec. VI-A]. The desired pose is
+    ``w_T_cd``, by default fronto-parallel at ``distance``."""
+    c = np.asarray(position, dtype=float)
+    z = np.array([target[0], target[1], 0.0]) - c
+    z /= np.linalg.norm(z)
+    x = np.cross([0.0, -1.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    a = math.radians(rz_deg)
+    rz = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+    w_T_c = np.eye(4)
+    w_T_c[:3, :3] = np.stack([x, y, z], axis=1) @ rz
+    w_T_c[:3, 3] = c
+    cd_T_c = np.linalg.inv(fronto_parallel_pose(distance) if w_T_cd is None else w_T_cd) @ w_T_c
+    rvec = cv2.Rodrigues(cd_T_c[:3, :3])[0].ravel()
+    return tuple(float(v) for v in np.concatenate([cd_T_c[:3, 3], np.degrees(rvec)]))
+
+
+#: Start offsets of the Section V-A tasks, chosen to have the paper's initial
+#: errors with the camera looking at (or near) the target centre (docs/results.md).
+PAPER_TASKS = {
+    "nominal": look_at_start(1.0, (0.12, -0.12, 1.05), 8.0),
+    "lights": look_at_start(1.0, (-0.10, 0.12, 1.06), 12.0),
+    "spotlight": look_at_start(1.0, (0.25, 0.22, 1.12), 16.0),
+    "occlusion": look_at_start(1.0, (-0.24, -0.22, 1.12), -18.0),
+    "drape": look_at_start(1.0, (0.20, -0.15, 1.12), 18.0),
+}
