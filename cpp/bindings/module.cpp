@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "mivs/histogram.hpp"
+#include "mivs/types.hpp"
 #include "mivs/validate.hpp"
 
 namespace py = pybind11;
@@ -40,6 +42,11 @@ PYBIND11_MODULE(MIVS_MODULE, m) {
             " instruction-set path).";
   m.attr("kernel_path") = MIVS_KERNEL_PATH;
   m.def("cpu_paths", &cpu_paths, "The instruction-set paths this CPU supports, best first.");
+  // the limits the kernel enforces, for the Python checks to state the same ranges
+  m.attr("MIN_BINS") = mivs::kMinBins;
+  m.attr("MAX_BINS") = mivs::kMaxBins;
+  m.attr("MIN_DEPTH") = mivs::kMinDepth;
+  m.attr("MAX_DEPTH") = mivs::kMaxDepth;
   bind_bspline(m);
   bind_mi(m);
   bind_photometric(m);

@@ -9,6 +9,8 @@
 #include "mivs/interaction.hpp"
 #include "mivs/validate.hpp"
 
+#include "jacobian_sum.hpp"
+
 namespace mivs {
 
 PhotometricKernel::PhotometricKernel(const ImageRef& reference,

@@ -14,6 +14,10 @@ BUILT: tuple[str, ...]
 SUPPORTED: tuple[str, ...]
 PATH: str
 kernel_path: str
+MIN_BINS: int
+MAX_BINS: int
+MIN_DEPTH: float
+MAX_DEPTH: float
 
 def load(path: str | None = None) -> ModuleType: ...
 def cpu_paths() -> list[str]: ...

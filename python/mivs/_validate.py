@@ -53,11 +53,16 @@ def same_shape(image: np.ndarray, reference: np.ndarray, name: str = "image") ->
         raise ValueError(f"{name}: shape {image.shape} differs from the reference's {reference.shape}")
 
 
+#: The limits the kernel enforces (cpp/include/mivs/histogram.hpp, types.hpp), read from it.
+MIN_BINS, MAX_BINS = _core.MIN_BINS, _core.MAX_BINS
+MIN_DEPTH, MAX_DEPTH = _core.MIN_DEPTH, _core.MAX_DEPTH
+
+
 def as_bins(bins) -> int:
     if isinstance(bins, bool) or not isinstance(bins, numbers.Integral):
-        raise ValueError(f"bins: expected an integer in [4, 256], got {bins!r}")
-    if not 4 <= int(bins) <= 256:
-        raise ValueError(f"bins: expected an integer in [4, 256], got {bins}")
+        raise ValueError(f"bins: expected an integer in [{MIN_BINS}, {MAX_BINS}], got {bins!r}")
+    if not MIN_BINS <= int(bins) <= MAX_BINS:
+        raise ValueError(f"bins: expected an integer in [{MIN_BINS}, {MAX_BINS}], got {bins}")
     return int(bins)
 
 
@@ -69,10 +74,6 @@ def as_positive(value, name: str) -> float:
     if not np.isfinite(out) or out <= 0.0:
         raise ValueError(f"{name}: expected a finite value > 0, got {value}")
     return out
-
-
-#: Accepted scene depths (m), as in cpp/include/mivs/types.hpp.
-MIN_DEPTH, MAX_DEPTH = 1e-6, 1e6
 
 
 def as_depth(value) -> float:

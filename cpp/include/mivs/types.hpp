@@ -16,24 +16,6 @@
 
 #include <Eigen/Core>
 
-/// For the small lambdas of the SIMD loops, which must be inlined to vectorise.
-#if defined(__GNUC__) || defined(__clang__)
-#define MIVS_ALWAYS_INLINE __attribute__((always_inline))
-#else
-#define MIVS_ALWAYS_INLINE
-#endif
-
-/// For the per-pixel loops written with Eigen's small fixed-size expressions:
-/// inlines every call in the function, so that a change elsewhere in the file
-/// cannot tip the compiler's inlining budget into one call per Eigen operator
-/// and pixel (seen once: unrolling other loops of the file made the full
-/// Hessian 2.5x slower that way).
-#if defined(__GNUC__) && !defined(__clang__)
-#define MIVS_FLATTEN __attribute__((flatten))
-#else
-#define MIVS_FLATTEN
-#endif
-
 namespace mivs {
 
 using Scalar = double;
@@ -44,14 +26,6 @@ using RowMatrixXd = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen:
 using RowMatrixXu8 = Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 /// Per-pixel 6-vectors (one row per pixel), e.g. image Jacobians J_I_v.
 using RowMatrixX6d = Eigen::Matrix<Scalar, Eigen::Dynamic, 6, Eigen::RowMajor>;
-
-/// Lanes of the partial sums the SIMD loops keep (SIMD across pixels).
-inline constexpr int kLanes = 8;
-
-/// The sum of kLanes partial sums, in a fixed order: results depend on the input only.
-inline Scalar sum_lanes(const Scalar* v) {
-  return ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7]));
-}
 
 using ImageRef = Eigen::Ref<const RowMatrixXd>;
 using MaskRef = Eigen::Ref<const RowMatrixXu8>;
