@@ -129,3 +129,31 @@ def test_run_to_writes_what_mivs_servo_writes(tmp_path):
         return {k: v for k, v in r.items() if not k.startswith("ms_per_iteration")}
 
     assert untimed("cli") == untimed("lib")
+
+
+def _close(a, b, path="result"):
+    """a == b, floats to 1e-9 relative (+1e-12 absolute): the instruction-set paths agree to 1e-12."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), (path, set(a) ^ set(b))
+        for k in a:
+            _close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _close(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) and not isinstance(b, bool):
+        assert b == pytest.approx(a, rel=1e-9, abs=1e-12), path
+    else:
+        assert a == b, path
+
+
+@pytest.mark.parametrize("method", ["mi", "ssd"])
+def test_mivs_servo_reproduces_the_golden_run(method, tmp_path):
+    """result.json of `mivs servo --renderer planar --max-iter 60` as the commit before the
+    redesign of the laws and tasks wrote it (timings aside): a redesign changes no result."""
+    from pathlib import Path
+
+    golden = json.loads((Path(__file__).parents[1] / "data" / "golden" / f"servo_planar_{method}.json").read_text())
+    assert main(["servo", "--method", method, "--renderer", "planar", "--max-iter", "60", "--out", str(tmp_path)]) == 0
+    result = json.loads((tmp_path / "result.json").read_text())
+    _close(golden, {k: v for k, v in result.items() if not k.startswith("ms_per_iteration")})
