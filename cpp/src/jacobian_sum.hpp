@@ -2,9 +2,11 @@
 // Internal to the kernel (cpp/src): not part of the public headers.
 #pragma once
 
-#if defined(__AVX512F__)
+#if defined(__AVX2__)
 #include <immintrin.h>
 #endif
+
+#include <algorithm>
 
 #include "mivs/interaction.hpp"
 #include "mivs/types.hpp"
@@ -106,6 +108,58 @@ class JacobianSum {
       for (; c + kLanes <= count; c += kLanes) add(0xff);  // plain loads: the mask is a constant
       if (c < count) add(static_cast<__mmask8>((1u << (count - c)) - 1));  // the last vector, masked
       for (int j = 0; j < kSums; ++j) _mm512_store_pd(m[j], s[j]);
+      return;
+    }
+#elif defined(__AVX2__)
+    if constexpr (kLanes == 8) {  // the AVX-512 loop in two halves of 4 lanes: the same sums, lane by lane
+      __m256d s[kSums][2];
+      for (int j = 0; j < kSums; ++j) s[j][0] = s[j][1] = _mm256_setzero_pd();
+      const __m256d step = _mm256_set1_pd(kLanes), scale = _mm256_set1_pd(inv_px_), origin = _mm256_set1_pd(x0);
+      __m256d column[2] = {_mm256_set_pd(3, 2, 1, 0), _mm256_set_pd(7, 6, 5, 4)};  // c + l, exact
+      // lanes 4 h .. 4 h + 3 (pixels q = c + 4 h on); `lanes` of them in the run, the others load zero
+      auto add = [&](int h, int lanes) MIVS_ALWAYS_INLINE {
+        const int q = c + 4 * h;
+        const __m256i k = _mm256_cmpgt_epi64(_mm256_set1_epi64x(lanes), _mm256_set_epi64x(3, 2, 1, 0));
+        auto load = [&](const Scalar* v) MIVS_ALWAYS_INLINE {
+          return lanes == 4 ? _mm256_loadu_pd(v) : _mm256_maskload_pd(v, k);
+        };
+        const __m256d x = _mm256_fmadd_pd(column[h], scale, origin);
+        __m256d w;
+        if (index != nullptr) {  // four loads: faster than a gather on AMD's cores, and the same values
+          const int* at = index + q;
+          w = lanes == 4 ? _mm256_setr_pd(a[at[0]], a[at[1]], a[at[2]], a[at[3]])
+                         : _mm256_setr_pd(a[at[0]], lanes > 1 ? a[at[1]] : 0.0, lanes > 2 ? a[at[2]] : 0.0, 0.0);
+        } else {
+          w = load(a + q);
+        }
+        const __m256d ac = _mm256_mul_pd(w, _mm256_sub_pd(load(p + q + 1), load(p + q - 1)));
+        const __m256d bc = _mm256_mul_pd(w, _mm256_sub_pd(load(p + q + stride), load(p + q - stride)));
+        const __m256d acx = _mm256_mul_pd(ac, x);
+        s[0][h] = _mm256_add_pd(s[0][h], ac);
+        s[1][h] = _mm256_add_pd(s[1][h], bc);
+        s[2][h] = _mm256_add_pd(s[2][h], acx);
+        s[3][h] = _mm256_fmadd_pd(bc, x, s[3][h]);
+        s[4][h] = _mm256_fmadd_pd(acx, x, s[4][h]);
+        if constexpr (kDepthMap) {
+          const __m256d iz = load(inv_depth + q);
+          s[5][h] = _mm256_fmadd_pd(ac, iz, s[5][h]);
+          s[6][h] = _mm256_fmadd_pd(bc, iz, s[6][h]);
+          s[7][h] = _mm256_fmadd_pd(acx, iz, s[7][h]);
+        }
+        column[h] = _mm256_add_pd(column[h], step);
+      };
+      for (; c + kLanes <= count; c += kLanes) {
+        add(0, 4);
+        add(1, 4);
+      }
+      if (c < count) {  // the last pixels, masked
+        add(0, std::min(count - c, 4));
+        if (count - c > 4) add(1, count - c - 4);
+      }
+      for (int j = 0; j < kSums; ++j) {
+        _mm256_store_pd(m[j], s[j][0]);
+        _mm256_store_pd(m[j] + 4, s[j][1]);
+      }
       return;
     }
 #endif

@@ -65,12 +65,14 @@ class HistogramPass {
       const int m = std::min(kChunk, count - c0);
       // bin positions and bernstein3 of a chunk of current pixels, SIMD across pixels
       int c = 0;
+      int c_left = 0;  // the first pixel whose Ibar the loops below leave for the grouped order
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
-      c = prologue_avx512(values + c0, m, &bins.first[k0 + c0], grouped,
-                          grouped != nullptr ? &bins.rank[k0 + c0] : nullptr);
+      c = c_left = prologue_avx512(values + c0, m, &bins.first[k0 + c0], grouped,
+                                   grouped != nullptr ? &bins.rank[k0 + c0] : nullptr);
+#elif defined(__AVX2__)
+      c = prologue_avx2(values + c0, m, &bins.first[k0 + c0]);
 #endif
       out_of_range_ |= mivs::out_of_range(values + c0 + c, m - c);  // the pixels it left
-      const int c_left = c;
       for (; c < m; ++c) {
         const BinPosition a = bin_position(values[c0 + c] * scale, nb);
         const Scalar t = a.t, s = 1.0 - t;
@@ -183,6 +185,13 @@ class HistogramPass {
 
 #endif
 
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+  /// The loop of add() below for the chunk's whole vectors of 4 pixels, the same operations
+  /// on 4 lanes (bin_position, the weights, the pair offsets, Ibar), with the check of
+  /// out_of_range on the same loads; returns the first pixel left.
+  int prologue_avx2(const Scalar* values, int m, const int* fb);
+#endif
+
   /// sums[pair_[c] ...] += bernstein3(current) bernstein3(reference)^T (16 values, row-major) for
   /// the chunk's m pixels; tb: the reference pixels' offsets t*.
   void add_moments(int m, const Scalar* tb) {
@@ -255,6 +264,7 @@ class HistogramPass {
 }  // namespace
 }  // namespace mivs
 
+#include "histogram_avx2.hpp"     // the AVX2 members, defined after the class
 #include "histogram_grouped.hpp"  // the AVX-512 members, defined after the class
 
 namespace mivs {

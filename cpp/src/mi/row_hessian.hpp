@@ -203,6 +203,53 @@ class CameraRowHessian {
       }
     }
     flush(pair);
+#elif defined(__AVX2__)
+    // The AVX-512 loop with each cell's 8 values in two halves: lanes 0-3 in lo, and lanes
+    // 4-5 (6-7 are zero) of two cells side by side in hi, cells 2 h and 2 h + 1 of a row i.
+    const __m256d v0 = _mm256_load_pd(v[0]), v1 = _mm256_load_pd(v[1]), v2 = _mm256_load_pd(v[2]);
+    const __m256d v3 = _mm256_load_pd(v[3]), v4 = _mm256_load_pd(v[4]);
+    const __m256d w0 = _mm256_load_pd(v[0] + 4), w1 = _mm256_load_pd(v[1] + 4), w2 = _mm256_load_pd(v[2] + 4);
+    const __m256d w3 = _mm256_load_pd(v[3] + 4), w4 = _mm256_load_pd(v[4] + 4);
+    __m256d lo[12], hi[6];
+    for (__m256d& a : lo) a = _mm256_setzero_pd();
+    for (__m256d& a : hi) a = _mm256_setzero_pd();
+    int pair = pair_[0];
+    auto flush = [&](int p) MIVS_ALWAYS_INLINE {
+      Scalar* mom = m_ + kMoment * p;
+      for (int i = 0; i < 12; ++i) {
+        Scalar* cell = mom + 8 * i;
+        _mm256_store_pd(cell, _mm256_add_pd(lo[i], _mm256_load_pd(cell)));
+        const __m128d h = i % 2 == 0 ? _mm256_castpd256_pd128(hi[i / 2]) : _mm256_extractf128_pd(hi[i / 2], 1);
+        _mm_store_pd(cell + 4, _mm_add_pd(h, _mm_load_pd(cell + 4)));
+        lo[i] = _mm256_setzero_pd();
+      }
+      for (__m256d& a : hi) a = _mm256_setzero_pd();
+    };
+    for (int c = 0; c < m; ++c) {
+      if (pair_[c] != pair) {
+        flush(pair);
+        pair = pair_[c];
+      }
+      const __m256d e0 = _mm256_set1_pd(e_[0][c]), e1 = _mm256_set1_pd(e_[1][c]), e2 = _mm256_set1_pd(e_[2][c]);
+      const __m256d e3 = _mm256_set1_pd(e_[3][c]), e4 = _mm256_set1_pd(e_[4][c]);
+      __m256d j = _mm256_mul_pd(e0, v0), k = _mm256_mul_pd(e0, w0);
+      j = _mm256_fmadd_pd(e1, v1, j), k = _mm256_fmadd_pd(e1, w1, k);
+      j = _mm256_fmadd_pd(e2, v2, j), k = _mm256_fmadd_pd(e2, w2, k);
+      j = _mm256_fmadd_pd(e3, v3, j), k = _mm256_fmadd_pd(e3, w3, k);
+      j = _mm256_fmadd_pd(e4, v4, j), k = _mm256_fmadd_pd(e4, w4, k);
+      const __m256d kk = _mm256_permute4x64_pd(k, 0b01000100);  // (k4, k5, k4, k5)
+      const __m256d u = _mm256_load_pd(&ub_[4 * c]);
+      const __m256d u01 = _mm256_permute4x64_pd(u, 0b01010000), u23 = _mm256_permute4x64_pd(u, 0b11111010);
+      const Scalar b2[3] = {b20_[c], b21_[c], b22_[c]};
+      for (int i = 0; i < 3; ++i) {
+        const __m256d b = _mm256_set1_pd(b2[i]);
+        const __m256d ja = _mm256_mul_pd(b, j), jk = _mm256_mul_pd(b, kk);
+        for (int q = 0; q < 4; ++q) lo[4 * i + q] = _mm256_fmadd_pd(_mm256_set1_pd(ub_[4 * c + q]), ja, lo[4 * i + q]);
+        hi[2 * i] = _mm256_fmadd_pd(u01, jk, hi[2 * i]);
+        hi[2 * i + 1] = _mm256_fmadd_pd(u23, jk, hi[2 * i + 1]);
+      }
+    }
+    flush(pair);
 #else
     for (int c = 0; c < m; ++c) {
       Scalar j[8];

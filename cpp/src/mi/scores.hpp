@@ -46,6 +46,10 @@ class GroupedScores {
     const Eigen::Matrix<Scalar, 3, 4> left = p2.transpose() * d.transpose();
     const Eigen::Matrix<Scalar, 4, 4> right = a * bernstein3_from_power();
     table_ = align64(c_.data());
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+    pairs_.assign(static_cast<std::size_t>(nb_ * nb_ * kCoefficients) + 8, 0.0);
+    pair_table_ = align64(pairs_.data());
+#endif
     for (int fb = 0; fb < nb_; ++fb) {
       for (int fa = 0; fa < nb_; ++fa) {
         // A pixel of the pair puts at least 1/36 of its weight on bin (fa + 1, fb + 1) (the
@@ -56,6 +60,11 @@ class GroupedScores {
         for (int i = 0; i < 3; ++i) {
           for (int m = 0; m < 4; ++m) coefficients(fb, 3 * m + i)[fa] = c(i, m);
         }
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+        for (int i = 0; i < 3; ++i) {
+          for (int m = 0; m < 4; ++m) pair_table_[(fb * nb_ + fa) * kCoefficients + 4 * i + m] = c(i, m);
+        }
+#endif
       }
     }
   }
@@ -71,6 +80,8 @@ class GroupedScores {
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
       if (nb_ <= 8) p = run_avx512<false>(fb, p, end, ibar, bins, scores);
       if (nb_ > 8 && nb_ <= 16) p = run_avx512<true>(fb, p, end, ibar, bins, scores);
+#elif defined(__AVX2__)
+      p = run_avx2(fb, p, end, ibar, bins, scores);
 #endif
       const Scalar* q = coefficients(fb, 0);
       const int l = lanes_;
@@ -124,10 +135,52 @@ class GroupedScores {
   }
 #endif
 
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+  /// run_avx512's sums on 4 lanes: the group's whole vectors of 4 pixels from place p on;
+  /// returns the first place left. AVX2 has no 64-bit permute across a register to look
+  /// the tables up by fa, so each pixel loads its pair's 12 coefficients as 3 vectors over m
+  /// (pair_table_), forms the 4 cm by Horner's rule in t, and a 4 x 4 transposition turns
+  /// them into vectors over pixels for the rule in t*: the same operations as run_avx512.
+  int run_avx2(int fb, int p, int end, const Scalar* ibar, const ReferenceBins& bins, Scalar* scores) const {
+    const __m128i last = _mm_set1_epi32(nb_ - 1);
+    const Scalar* group = pair_table_ + static_cast<std::ptrdiff_t>(fb) * nb_ * kCoefficients;
+    alignas(32) Scalar t[4];
+    alignas(16) int fa[4];
+    for (; p + 4 <= end; p += 4) {
+      // bin_position, 4 pixels at once: the histogram pass stored ibar clamped to [0, nb]
+      const __m256d v = _mm256_loadu_pd(ibar + p);
+      const __m128i f = _mm_min_epi32(_mm256_cvttpd_epi32(v), last);
+      _mm256_store_pd(t, _mm256_sub_pd(v, _mm256_cvtepi32_pd(f)));
+      _mm_store_si128(reinterpret_cast<__m128i*>(fa), f);
+      __m256d cm[4];  // pixel j: (cm_0 .. cm_3)
+      for (int j = 0; j < 4; ++j) {
+        const Scalar* c = group + fa[j] * kCoefficients;  // C_0m, C_1m, C_2m, m = 0 .. 3
+        const __m256d tj = _mm256_broadcast_sd(t + j);
+        cm[j] = _mm256_fmadd_pd(_mm256_fmadd_pd(_mm256_load_pd(c + 8), tj, _mm256_load_pd(c + 4)), tj,
+                                _mm256_load_pd(c));
+      }
+      // transpose: cm_m over the 4 pixels
+      const __m256d a = _mm256_unpacklo_pd(cm[0], cm[1]), b = _mm256_unpackhi_pd(cm[0], cm[1]);
+      const __m256d d = _mm256_unpacklo_pd(cm[2], cm[3]), e = _mm256_unpackhi_pd(cm[2], cm[3]);
+      const __m256d c0 = _mm256_permute2f128_pd(a, d, 0x20), c1 = _mm256_permute2f128_pd(b, e, 0x20);
+      const __m256d c2 = _mm256_permute2f128_pd(a, d, 0x31), c3 = _mm256_permute2f128_pd(b, e, 0x31);
+      const __m256d ts = _mm256_loadu_pd(&bins.t_sorted[p]);
+      const __m256d s = _mm256_fmadd_pd(_mm256_fmadd_pd(_mm256_fmadd_pd(c3, ts, c2), ts, c1), ts, c0);
+      _mm256_storeu_pd(scores + p, s);
+    }
+    return p;
+  }
+#endif
+
   int nb_;
   int lanes_;  ///< table length per coefficient: nb_ rounded up to 8
   std::vector<Scalar> c_;
   Scalar* table_ = nullptr;
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+  /// run_avx2's layout: pair (fb, fa) at (fb nb + fa) kCoefficients, C_am at 4 a + m (32-byte aligned)
+  std::vector<Scalar> pairs_;
+  Scalar* pair_table_ = nullptr;
+#endif
 };
 
 }  // namespace
