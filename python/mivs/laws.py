@@ -23,6 +23,7 @@ from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
+from ._validate import as_choice, as_positive
 from .baselines import SIMULATED_CONTRAST, SIMULATED_TILTS, HybridServo, SiftServo
 from .coarse_to_fine import AdaptiveGainServo, CoarseToFineServo, coarse_to_fine_sigmas
 from .global_mi import GlobalMIServo
@@ -30,7 +31,7 @@ from .information import PREFILTER_SIGMA
 from .mi import MIServo
 from .photometric import PhotometricServo
 
-__all__ = ["ControlLaw", "Method", "build", "get", "load_plugins", "mi_law", "names", "register"]
+__all__ = ["ControlLaw", "Method", "build", "check_options", "get", "load_plugins", "mi_law", "names", "register"]
 
 
 @runtime_checkable
@@ -91,11 +92,21 @@ def get(name: str) -> Method:
     return _REGISTRY[name]
 
 
+def check_options(method: Method, options: dict) -> None:
+    """Raises ValueError for MI options given to a method that takes none, or bad ones
+    (``prefilter_sigma`` > 0, ``hessian`` one of MIServo.HESSIANS) before a law is built."""
+    if options and not method.mi_options:
+        raise ValueError(f"law_options: the {method.name} method takes no MI options, got {sorted(options)}")
+    if "prefilter_sigma" in options:
+        as_positive(options["prefilter_sigma"], "prefilter_sigma")
+    if "hessian" in options:
+        as_choice(options["hessian"], "hessian", MIServo.HESSIANS)
+
+
 def build(task, reference, camera, depth_map=None):
     """The law of ``task`` (its ``method``) for the desired image ``reference``."""
     method = get(task.method)
-    if task.law_options and not method.mi_options:
-        raise ValueError(f"law_options: the {method.name} method takes no MI options, got {sorted(task.law_options)}")
+    check_options(method, task.law_options)
     if method.needs_depth_map:
         return method.build(task, reference, camera, depth_map=depth_map)
     return method.build(task, reference, camera)

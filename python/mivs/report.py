@@ -31,10 +31,12 @@ def history(outcome: TaskOutcome) -> dict:
             "converged": bool(res.converged), "reason": res.reason}
 
 
-def write_summary(out: TaskOutcome, directory) -> Path:
-    """result.json: the summary, and the per-iteration history that `mivs figures --from` plots."""
+def write_summary(out: TaskOutcome, directory, h: dict | None = None) -> Path:
+    """result.json: the summary, and the per-iteration history that `mivs figures --from` plots
+    (``h``: ``history(out)`` when the caller has it already)."""
     path = Path(directory) / "result.json"
-    path.write_text(json.dumps({**out.summary.to_dict(), "history": history(out)}, indent=2) + "\n")
+    path.write_text(json.dumps({**out.summary.to_dict(), "history": history(out) if h is None else h}, indent=2)
+                    + "\n")
     return path
 
 
@@ -48,12 +50,13 @@ def write_run(out: TaskOutcome, directory) -> Path:
     import cv2
 
     d = Path(directory)
-    path = write_summary(out, d)
+    h = history(out)
+    path = write_summary(out, d, h)
     for name, image in (("desired", out.desired), ("initial", out.initial), ("final", out.final)):
         cv2.imwrite(str(d / f"{name}.png"), image.astype("uint8"))
     cv2.imwrite(str(d / "error_initial.png"), error_image(out.initial, out.desired))
     cv2.imwrite(str(d / "error_final.png"), error_image(out.final, out.desired))
-    plot_history(history(out), out.config.method, d / "errors.png")
+    plot_history(h, out.config.method, d / "errors.png")
     return path
 
 

@@ -19,7 +19,6 @@ from . import laws
 from ._validate import as_bins, as_choice, as_positive
 from .camera import CameraIntrinsics
 from .geometry import pose_error, pose_from_offset
-from .mi import MIServo
 from .protocol import PAPER_TASKS, desired_pose, parse_start
 from .servo import Safety, ServoResult, StopRule, servo_loop, trajectory_metrics
 from .sim.common import BACKGROUNDS, PERTURBATIONS, PLANAR_PERTURBATIONS, SCENES, WORKSPACE
@@ -86,14 +85,7 @@ class TaskConfig:
         return self.distance / math.cos(math.radians(self.tilt))
 
     def validate(self) -> TaskConfig:
-        method = laws.get(self.method)
-        if self.law_options and not method.mi_options:
-            raise ValueError(f"law_options: the {method.name} method takes no MI options, got "
-                             f"{sorted(self.law_options)}")
-        if "prefilter_sigma" in self.law_options:
-            as_positive(self.law_options["prefilter_sigma"], "prefilter_sigma")
-        if "hessian" in self.law_options:
-            as_choice(self.law_options["hessian"], "hessian", MIServo.HESSIANS)
+        laws.check_options(laws.get(self.method), self.law_options)
         as_choice(self.scene, "scene", SCENES)
         as_choice(self.perturb, "perturb", PERTURBATIONS)
         as_choice(self.renderer, "renderer", RENDERERS)
