@@ -87,6 +87,19 @@ def test_above_the_horizon_the_camera_sees_the_background(camera, coffee):
     assert inside[-20:].any()  # the plane, near the bottom
 
 
+def test_a_scene_given_another_camera_or_size_renders_what_a_new_scene_renders(camera, coffee):
+    """The scene keeps K^-1 and its pixel grid from render to render; a changed camera or size remakes them."""
+    w_T_c = mivs.pose_from_offset(mivs.sim.fronto_parallel_pose(1.0), (0, 0, 0, 80.0, 0, 0))  # horizon in view
+    scene = mivs.sim.PlanarScene(coffee, 10.0, camera, background=17.0)
+    first = scene.render(w_T_c)
+    assert np.array_equal(scene.render(w_T_c), first)
+    other = mivs.CameraIntrinsics.from_fovy(60.0, 80, 60)
+    scene.camera, scene.size = other, (80, 60)
+    fresh = mivs.sim.PlanarScene(coffee, 10.0, other, size=(80, 60), background=17.0)
+    assert np.array_equal(scene.render(w_T_c), fresh.render(w_T_c))
+    assert np.array_equal(scene.homography(w_T_c), fresh.homography(w_T_c))
+
+
 def test_a_ray_almost_parallel_to_the_plane_sees_the_background(camera, coffee):
     """A pose a sweep task reached (10 cm above the plane, looking 5 degrees below the
     horizon): the homography's denominator vanishes on some pixels, and the warp gave NaN."""

@@ -77,11 +77,12 @@ class PlanarScene:
         # OpenCV warps float32 about 5x faster than float64; textures are 8-bit
         # images, exact in float32 (a float texture is rounded to ~1e-5 grey level).
         self._texture32 = self.texture.astype(np.float32)
+        self._cache_key = None  # (camera, size) of _k_inv and _pixels, made at the first render
 
     def homography(self, w_T_c: np.ndarray) -> np.ndarray:
         """3x3 map from image pixels to texture pixels for the camera pose w_T_c."""
         r, c = w_T_c[:3, :3], w_T_c[:3, 3]
-        m = r @ np.linalg.inv(self.camera.K)  # pixel -> world ray direction
+        m = r @ self._cached()[0]  # pixel -> world ray direction
         # ray c + lam d meets z = 0 at (c_xy d_z - c_z d_xy) / d_z
         b = np.array([[-c[2], 0.0, c[0]], [0.0, -c[2], c[1]], [0.0, 0.0, 1.0]])
         return self._a @ b @ m
@@ -119,13 +120,25 @@ class PlanarScene:
     def _toward_plane(self, w_T_c: np.ndarray) -> np.ndarray | None:
         """Bool (H, W): the pixels whose ray meets the plane; None when all of them do."""
         # the ray's height change is linear in (u, v): its sign over the image is that of the corners
-        a = (w_T_c[:3, :3] @ np.linalg.inv(self.camera.K))[2] * -np.sign(w_T_c[2, 3])
+        k_inv, (u, v) = self._cached()
+        a = (w_T_c[:3, :3] @ k_inv)[2] * -np.sign(w_T_c[2, 3])
         w, hgt = self.size
         corners = a @ np.array([[0, w - 1, 0, w - 1], [0, 0, hgt - 1, hgt - 1], [1, 1, 1, 1]], dtype=float)
         if (corners > 0).all():
             return None
-        u, v = np.meshgrid(np.arange(w), np.arange(hgt))
         return a[0] * u + a[1] * v + a[2] > 0
+
+    def _cached(self):
+        """K^-1 and the (u, v) coordinates of every pixel, made again only when the camera or the
+        size changes: a servo loop renders thousands of times, and making the pixel grid was
+        most of the horizon test's time."""
+        key = (self.camera, self.size)
+        if self._cache_key != key:
+            w, hgt = self.size
+            self._k_inv = np.linalg.inv(self.camera.K)
+            self._pixels = tuple(np.meshgrid(np.arange(w, dtype=float), np.arange(hgt, dtype=float)))
+            self._cache_key = key
+        return self._k_inv, self._pixels
 
 
 def background_level(background, texture: np.ndarray) -> float:
