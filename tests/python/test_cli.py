@@ -152,9 +152,9 @@ def _close(a, b, path="result"):
 
 @pytest.mark.parametrize("method", ["mi", "ssd"])
 def test_mivs_servo_reproduces_the_golden_run(method, tmp_path):
-    """result.json of `mivs servo --renderer planar --max-iter 60` as the commit before the
-    redesign of the laws and tasks wrote it on the AVX2 path (timings aside): a redesign
-    changes no result."""
+    """result.json of `mivs servo --renderer planar --max-iter 60` as written on the AVX2 path
+    since the planar renderer gives the same images whatever OpenCV's thread count (timings
+    aside): a redesign changes no result."""
     from pathlib import Path
 
     golden = json.loads((Path(__file__).parents[1] / "data" / "golden" / f"servo_planar_{method}.json").read_text())

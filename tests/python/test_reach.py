@@ -100,6 +100,26 @@ def test_a_scene_given_another_camera_or_size_renders_what_a_new_scene_renders(c
     assert np.array_equal(scene.homography(w_T_c), fresh.homography(w_T_c))
 
 
+def test_the_rendered_image_does_not_depend_on_opencvs_thread_count(camera):
+    """cv2.warpPerspective shares the image out among OpenCV's threads (one per core by default), and
+    some pixels came out one float32 rounding step apart with 1, 2, 3 or 4 threads."""
+    rng = np.random.default_rng(0)
+    scene = mivs.sim.PlanarScene(rng.uniform(0, 255, (256, 256)).round(), 2.4, camera)
+    poses = [mivs.pose_from_offset(mivs.sim.fronto_parallel_pose(1.0), o)
+             for o in rng.uniform(-1, 1, (8, 6)) * [0.3, 0.3, 0.3, 20, 20, 30]]
+    threads = cv2.getNumThreads()
+    try:
+        images = []
+        for n in (1, 2, 3, 4):
+            cv2.setNumThreads(n)
+            images.append([scene.render(p, with_mask=True) for p in poses])
+    finally:
+        cv2.setNumThreads(threads)
+    assert cv2.getNumThreads() == threads  # the renderer gave OpenCV its thread count back
+    for run in images[1:]:
+        assert all(np.array_equal(a, a0) and np.array_equal(m, m0) for (a, m), (a0, m0) in zip(run, images[0]))
+
+
 def test_a_ray_almost_parallel_to_the_plane_sees_the_background(camera, coffee):
     """A pose a sweep task reached (10 cm above the plane, looking 5 degrees below the
     horizon): the homography's denominator vanishes on some pixels, and the warp gave NaN."""

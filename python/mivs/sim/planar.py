@@ -17,6 +17,8 @@ __all__ = ["PlanarScene", "background_level", "fronto_parallel_pose"]
 #: Camera-to-world rotation of a camera looking straight down at the plane
 #: (x_c = +x_w, y_c = -y_w, z_c = -z_w): the texture appears unmirrored.
 R_DOWN = np.diag([1.0, -1.0, -1.0])
+#: Rays closer than this to parallel to the plane (rad) see the background (PlanarScene._toward_plane).
+PARALLEL = 1e-6
 
 
 def fronto_parallel_pose(height: float, x: float = 0.0, y: float = 0.0) -> np.ndarray:
@@ -74,10 +76,10 @@ class PlanarScene:
             ]
         )
         self._ones = np.ones_like(self.texture)
-        # OpenCV warps float32 about 5x faster than float64; textures are 8-bit
+        # OpenCV remaps float32 about 3x faster than float64; textures are 8-bit
         # images, exact in float32 (a float texture is rounded to ~1e-5 grey level).
         self._texture32 = self.texture.astype(np.float32)
-        self._cache_key = None  # (camera, size) of _k_inv and _pixels, made at the first render
+        self._cache_key = None  # (camera, size) of _k_inv, _pixels and _points, made at the first render
 
     def homography(self, w_T_c: np.ndarray) -> np.ndarray:
         """3x3 map from image pixels to texture pixels for the camera pose w_T_c."""
@@ -100,45 +102,52 @@ class PlanarScene:
     def render(self, w_T_c: np.ndarray, with_mask: bool = False):
         """Grey image (H, W) float64 in [0, 255]; with ``with_mask`` also the bool
         mask of pixels that see the texture (others are 0)."""
-        h = self.homography(w_T_c)
-        flags = self.interpolation | cv2.WARP_INVERSE_MAP
-        img = cv2.warpPerspective(self._texture32, h, self.size, flags=flags,
-                                  borderMode=cv2.BORDER_CONSTANT, borderValue=self.background)
+        # The texture pixel that each image pixel sees, then the texture there. Not
+        # cv2.warpPerspective: it shares the image out among OpenCV's threads (one per core
+        # by default) and rounds some pixels one float32 step differently with the sharing,
+        # so the images, and every servo result after them, depended on the machine.
+        # perspectiveTransform maps each pixel on its own and remap reads each pixel's
+        # position alone: the same image whatever the thread count.
+        where = cv2.perspectiveTransform(self._cached()[2], self.homography(w_T_c))  # float32, as the points
+        img = cv2.remap(self._texture32, where, None, self.interpolation,
+                        borderMode=cv2.BORDER_CONSTANT, borderValue=self.background)
         img = np.clip(img, 0.0, 255.0, out=img).astype(np.float64)  # float32 rounding can pass 255
-        far = ~np.isfinite(img)  # rays nearly parallel to the plane: the warp divides by ~0
-        if far.any():
-            img[far] = self.background  # where they meet the plane is far beyond the texture
         toward = self._toward_plane(w_T_c)
         if toward is not None:  # the horizon is in view: the homography folds the sky onto the plane
             img[~toward] = self.background
         if not with_mask:
             return img
-        inside = cv2.warpPerspective(self._ones, h, self.size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-                                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0) > 0.5
+        inside = cv2.remap(self._ones, where, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                           borderValue=0.0) > 0.5
         return img, inside if toward is None else inside & toward
 
     def _toward_plane(self, w_T_c: np.ndarray) -> np.ndarray | None:
-        """Bool (H, W): the pixels whose ray meets the plane; None when all of them do."""
+        """Bool (H, W): the pixels whose ray meets the plane; None when all of them do.
+
+        A ray within PARALLEL (rad) of the plane counts as missing it: it would meet the plane
+        over 10^6 heights away, far beyond the texture, and perspectiveTransform maps a pixel
+        whose homography denominator is below float32's epsilon to (0, 0), a texture pixel."""
         # the ray's height change is linear in (u, v): its sign over the image is that of the corners
-        k_inv, (u, v) = self._cached()
+        k_inv, (u, v), _ = self._cached()
         a = (w_T_c[:3, :3] @ k_inv)[2] * -np.sign(w_T_c[2, 3])
         w, hgt = self.size
         corners = a @ np.array([[0, w - 1, 0, w - 1], [0, 0, hgt - 1, hgt - 1], [1, 1, 1, 1]], dtype=float)
-        if (corners > 0).all():
+        if (corners > PARALLEL).all():
             return None
-        return a[0] * u + a[1] * v + a[2] > 0
+        return a[0] * u + a[1] * v + a[2] > PARALLEL
 
     def _cached(self):
-        """K^-1 and the (u, v) coordinates of every pixel, made again only when the camera or the
-        size changes: a servo loop renders thousands of times, and making the pixel grid was
-        most of the horizon test's time."""
+        """K^-1, the (u, v) coordinates of every pixel and the same as (H, W, 2) float32 points,
+        made again only when the camera or the size changes: a servo loop renders thousands of
+        times, and making the pixel grid was most of the horizon test's time."""
         key = (self.camera, self.size)
         if self._cache_key != key:
             w, hgt = self.size
             self._k_inv = np.linalg.inv(self.camera.K)
             self._pixels = tuple(np.meshgrid(np.arange(w, dtype=float), np.arange(hgt, dtype=float)))
+            self._points = np.dstack(self._pixels).astype(np.float32)
             self._cache_key = key
-        return self._k_inv, self._pixels
+        return self._k_inv, self._pixels, self._points
 
 
 def background_level(background, texture: np.ndarray) -> float:
