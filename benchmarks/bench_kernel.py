@@ -139,7 +139,7 @@ def main(argv=None):
         ("MIServo.velocity, eq. (21), from the raw image", median_ms(lambda: servo.velocity(img), n)),
         ("MIServo construction (prefilter + H*)", median_ms(lambda: mivs.MIServo(ref, camera), max(n // 10, 5))),
         ("PhotometricServo.velocity (LM, L_I at I*)", median_ms(lambda: photo.velocity(img), n)),
-        ("planar render (OpenCV warpPerspective)", median_ms(lambda: scene.render(w_T_cd), n)),
+        ("planar render (OpenCV perspectiveTransform + remap)", median_ms(lambda: scene.render(w_T_cd), n)),
     ]
     # NumPy: the careful vectorised version, checked against the kernel, and the test oracle
     numpy_grad = NumpyMIGradient(servo.reference, camera, 1.0, servo.border)
