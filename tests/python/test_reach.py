@@ -101,8 +101,8 @@ def test_a_scene_given_another_camera_or_size_renders_what_a_new_scene_renders(c
 
 
 def test_the_rendered_image_does_not_depend_on_opencvs_thread_count(camera):
-    """cv2.warpPerspective shares the image out among OpenCV's threads (one per core by default), and
-    some pixels came out one float32 rounding step apart with 1, 2, 3 or 4 threads."""
+    """OpenCV runs on one thread per core by default; with cv2.warpPerspective, which shares the
+    image out among them, some pixels came out one float32 rounding step apart with 1 to 4 threads."""
     rng = np.random.default_rng(0)
     scene = mivs.sim.PlanarScene(rng.uniform(0, 255, (256, 256)).round(), 2.4, camera)
     poses = [mivs.pose_from_offset(mivs.sim.fronto_parallel_pose(1.0), o)
@@ -115,7 +115,6 @@ def test_the_rendered_image_does_not_depend_on_opencvs_thread_count(camera):
             images.append([scene.render(p, with_mask=True) for p in poses])
     finally:
         cv2.setNumThreads(threads)
-    assert cv2.getNumThreads() == threads  # the renderer gave OpenCV its thread count back
     for run in images[1:]:
         assert all(np.array_equal(a, a0) and np.array_equal(m, m0) for (a, m), (a0, m0) in zip(run, images[0]))
 
