@@ -24,15 +24,13 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import gzip
 import heapq
-import json
 import platform
 import tempfile
 import time
 
 import numpy as np
-from mivs.sweep import SweepConfig, grid_tasks, run_order, run_sweep
+from mivs.sweep import SweepConfig, grid_tasks, load_results, run_order, run_sweep
 
 FULL_GRID_TASKS = 21**3 * 6
 
@@ -98,9 +96,10 @@ def main(argv=None):
     print(f"\nRay's overhead over a local process: {overhead * 1e3:.0f} ms per task")
     source = f"this run's {n} tasks"
     if args.records:
-        opener = gzip.open if args.records.endswith(".gz") else open
-        with opener(args.records, "rt") as f:
-            records = [json.loads(line) for line in f if line.strip()]
+        by_id, bad = load_results(args.records)
+        if bad or not by_id:
+            raise SystemExit(f"{args.records}: {'; '.join(bad) or 'no records'}")
+        records = list(by_id.values())
         source = f"{len(records)} records of {args.records}"
     # the order a sweep hands its tasks out, with each task's own duration
     by_id = {r["id"]: r["timing"]["task_s"] for r in records if "timing" in r}

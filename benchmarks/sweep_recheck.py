@@ -17,13 +17,11 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import gzip
-import json
 import time
 from concurrent.futures import ProcessPoolExecutor
 from functools import partial
 
-from mivs.sweep import STRICT, SweepConfig, meets, run_one, run_order
+from mivs.sweep import STRICT, SweepConfig, load_results, meets, run_one, run_order
 
 
 def main(argv=None) -> None:
@@ -34,9 +32,9 @@ def main(argv=None) -> None:
     ap.add_argument("--size", default="320x240")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
-    opener = gzip.open if args.records.endswith(".gz") else open
-    with opener(args.records, "rt") as f:
-        records = {r["id"]: r for r in map(json.loads, filter(str.strip, f))}
+    records, bad = load_results(args.records)
+    if bad or not records:
+        raise SystemExit(f"{args.records}: {'; '.join(bad) or 'no records'}")
     tasks = [{k: r[k] for k in ("id", "rz0", "grid", "start")} for r in records.values()]
     pick = []
     for rz in sorted({t["rz0"] for t in tasks}):

@@ -11,10 +11,8 @@ per row, with its Wilson interval.
 from __future__ import annotations
 
 import argparse
-import gzip
-import json
 
-from mivs.sweep import SweepConfig, completed_prefix, grid_tasks, table_i
+from mivs.sweep import SweepConfig, completed_prefix, grid_tasks, load_results, table_i
 
 
 def main(argv=None):
@@ -24,9 +22,9 @@ def main(argv=None):
     ap.add_argument("--sample", type=int, default=400)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-    opener = gzip.open if args.records.endswith(".gz") else open
-    with opener(args.records, "rt") as f:
-        done = {r["id"]: r for r in map(json.loads, f)}
+    done, bad = load_results(args.records)
+    if bad or not done:
+        raise SystemExit(f"{args.records}: {'; '.join(bad) or 'no records'}")
     tasks = grid_tasks(SweepConfig(grid=args.grid, sample=args.sample, seed=args.seed))
     rows = table_i(completed_prefix(done, tasks, args.seed))
     print("| rz0 | starts | converged % (paper) | 95 % interval | within 1 m: converged | path length m (paper) | "

@@ -8,6 +8,7 @@ error is below it.
 from __future__ import annotations
 
 import csv
+import gzip
 import json
 import math
 from pathlib import Path
@@ -26,12 +27,14 @@ LOOSE = (1e-2, 1.0)
 
 
 def load_results(path) -> tuple[dict, list[str]]:
-    """Good records by id, and a description of each bad line (kept out)."""
+    """Good records by id, and a description of each bad line (kept out); ``path`` may be
+    gzip-compressed (a name ending in .gz, as the records kept in benchmarks/results/)."""
     good, bad = {}, []
     p = Path(path)
     if not p.exists():
         return good, bad
-    for n, line in enumerate(p.read_text().splitlines(), 1):
+    text = gzip.decompress(p.read_bytes()).decode() if p.suffix == ".gz" else p.read_text()
+    for n, line in enumerate(text.splitlines(), 1):
         if not line.strip():
             continue
         try:

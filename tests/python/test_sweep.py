@@ -74,6 +74,18 @@ def test_resume_skips_finished_tasks_and_repairs_a_corrupt_file(tmp_path):
     assert not bad and len(good) == len(tasks)
 
 
+def test_gzipped_records_load_as_the_plain_ones(tmp_path):
+    """The records kept in benchmarks/results/ are gzipped; the benchmarks read them with load_results."""
+    import gzip
+
+    lines = json.dumps({"id": "a", "reason": "x"}) + "\n\n" + json.dumps({"id": "b"}) + "\n" + '{"id": "c", "co'
+    (tmp_path / "r.jsonl").write_text(lines)
+    (tmp_path / "r.jsonl.gz").write_bytes(gzip.compress(lines.encode()))
+    plain = load_results(tmp_path / "r.jsonl")
+    assert load_results(tmp_path / "r.jsonl.gz") == plain
+    assert sorted(plain[0]) == ["a", "b"] and plain[1] == ["line 4: JSONDecodeError"]
+
+
 def test_a_killed_worker_loses_nothing(tmp_path, monkeypatch):
     """SIGKILL one worker in the middle: its task is run again, every other result is kept."""
     marker = tmp_path / "killed"
