@@ -91,13 +91,12 @@ class PlanarScene:
 
     def depth(self, w_T_c: np.ndarray) -> np.ndarray:
         """Depth (m, along the optical axis) of the plane at each pixel; inf where the ray misses it."""
-        w, h = self.size
-        u, v = np.meshgrid(np.arange(w), np.arange(h))
-        rays = np.linalg.inv(self.camera.K) @ np.stack([u.ravel(), v.ravel(), np.ones(u.size)])  # z = 1
+        k_inv, (u, v), _ = self._cached()
+        rays = k_inv @ np.stack([u.ravel(), v.ravel(), np.ones(u.size)])  # z = 1
         dz = (w_T_c[:3, :3] @ rays)[2]
         with np.errstate(divide="ignore"):
             lam = -w_T_c[2, 3] / dz
-        return np.where(lam > 0, lam, np.inf).reshape(h, w)
+        return np.where(lam > 0, lam, np.inf).reshape(u.shape)
 
     def render(self, w_T_c: np.ndarray, with_mask: bool = False):
         """Grey image (H, W) float64 in [0, 255]; with ``with_mask`` also the bool
