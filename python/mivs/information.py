@@ -19,10 +19,12 @@ __all__ = ["PREFILTER_SIGMA", "PREFILTER_SIZE", "mutual_information", "mutual_in
 #: Side of the Gaussian prefilter kernel, pixels [DM11, Sec. III-B-2].
 PREFILTER_SIZE = 5
 #: Standard deviation of the prefilter, pixels (the paper gives the size only).
-PREFILTER_SIGMA = 1.0#: Percentiles of the reference's intensities that intensity_range="auto" maps to 0 and 255.
+PREFILTER_SIGMA = 1.0
+#: Percentiles of the reference's intensities that intensity_range="auto" maps to 0 and 255.
 AUTO_RANGE_PERCENTILES = (1.0, 99.0)
 #: The narrowest intensity span (grey levels) a range may have.
 MIN_INTENSITY_SPAN = 1.0
+
 
 def prefilter_size(sigma: float) -> int:
     """Side of the Gaussian kernel: the paper's 5 for sigma = 1, 2 ceil(3 sigma) + 1 otherwise."""

@@ -184,7 +184,6 @@ def _task_config(cfg: SweepConfig, start) -> TaskConfig:
 
 def run_one(cfg: SweepConfig, task: dict) -> dict:
     """One task of the sweep as a JSON-ready record (never raises for a bad pose)."""
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     record = {"id": task["id"], "rz0": task["rz0"], "grid": task["grid"], "start": task["start"]}
     t0 = time.perf_counter()
     task_cfg = _task_config(cfg, task["start"])
