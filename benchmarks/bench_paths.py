@@ -16,7 +16,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import importlib.util
-import platform
 import statistics
 import time
 from pathlib import Path
@@ -25,17 +24,8 @@ import cv2
 import mivs
 import numpy as np
 from kernel_images import kernel_images
+from machine import cpu_name
 from mivs import _core
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def _extra_modules(folder):
@@ -87,7 +77,7 @@ def main(argv=None):
                     f()
                     times[(name, t)].append(time.perf_counter() - t0)
 
-    print(f"CPU: {_cpu()}; {os.cpu_count()} cpus; mivs {mivs.__version__}; numpy {np.__version__}")
+    print(f"CPU: {cpu_name()}; {os.cpu_count()} cpus; mivs {mivs.__version__}; numpy {np.__version__}")
     print(f"paths this CPU runs: {', '.join(_core.SUPPORTED)} (built: {', '.join(_core.BUILT)}); "
           f"320x240, single-threaded, medians of interleaved rounds\n")
     names = list(work)

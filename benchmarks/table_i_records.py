@@ -1,32 +1,50 @@
 """Table I from a sweep's records, on the unbiased part of an unfinished sweep.
 
-    python benchmarks/table_i_records.py RECORDS.jsonl[.gz] [--grid 21 --sample 400 --seed 0]
+    python benchmarks/table_i_records.py RECORDS.jsonl[.gz] [...] [--grid 21 --sample 400 --seed 0]
+    python benchmarks/table_i_records.py benchmarks/results/sweep_mi_grid21_160x120/*.jsonl.gz --sample 0
 
 A sweep runs its tasks in a seeded order that interleaves rz0 (``mivs.sweep.run_order``);
 this prints ``mivs.sweep.table_i`` on the longest prefix of that order done at each rz0
 (``completed_prefix``), so a sweep stopped early still gives a uniform random subsample
-per row, with its Wilson interval.
+per row, with its Wilson interval. Several files are the parts of one sweep (run on
+different days or machines): a task in two of them must have the same outcome in both.
+--sample 0: a sweep of the whole grid.
 """
 
 from __future__ import annotations
 
 import argparse
 
-from mivs.sweep import SweepConfig, completed_prefix, grid_tasks, load_results, table_i
+from mivs.sweep import LOOSE, STRICT, SweepConfig, completed_prefix, grid_tasks, load_results, meets, table_i
+
+
+def same_outcome(a: dict, b: dict) -> bool:
+    """Whether two records of one task agree on what Table I counts."""
+    return meets(a, STRICT) == meets(b, STRICT) and meets(a, LOOSE) == meets(b, LOOSE) and a["reason"] == b["reason"]
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("records")
+    ap.add_argument("records", nargs="+")
     ap.add_argument("--grid", type=int, default=21)
-    ap.add_argument("--sample", type=int, default=400)
+    ap.add_argument("--sample", type=int, default=400, help="starts per rz0 of the sweep; 0: the whole grid")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-    done, bad = load_results(args.records)
-    if bad or not done:
-        raise SystemExit(f"{args.records}: {'; '.join(bad) or 'no records'}")
-    tasks = grid_tasks(SweepConfig(grid=args.grid, sample=args.sample, seed=args.seed))
-    rows = table_i(completed_prefix(done, tasks, args.seed))
+    done = {}
+    for path in args.records:
+        part, bad = load_results(path)
+        if bad or not part:
+            raise SystemExit(f"{path}: {'; '.join(bad) or 'no records'}")
+        for tid, rec in part.items():
+            if tid in done and not same_outcome(done[tid], rec):
+                raise SystemExit(f"{path}: task {tid} has another outcome than in an earlier file")
+            done[tid] = rec
+    tasks = grid_tasks(SweepConfig(grid=args.grid, sample=args.sample or None, seed=args.seed))
+    prefix = completed_prefix(done, tasks, args.seed)
+    if not prefix:
+        raise SystemExit("no task of the sweep's run order is done: are the records of another sweep "
+                         "(--grid, --sample, --seed)?")
+    rows = table_i(prefix)
     print("| rz0 | starts | converged % (paper) | 95 % interval | within 1 m: converged | path length m (paper) | "
           "geodesic integral m^2 (paper) |")
     print("|---|---|---|---|---|---|---|")
