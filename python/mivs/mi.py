@@ -58,6 +58,7 @@ def _as_depth_map(depth, shape):
         raise ValueError("depth: a depth map must be finite and > 0 everywhere")
     return d
 
+
 class MIServo:
     """MI-based visual servoing towards a reference image [DM11, Sec. IV].
 

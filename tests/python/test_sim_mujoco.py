@@ -84,6 +84,7 @@ def test_twist_moves_the_camera_by_expm(gantry):
 def test_joint_limits_stop_the_gantry(texture):
     with GantryScene(texture, 2.4) as scene:
         scene.set_pose(fronto_parallel_pose(3.4))
+
         def climb():
             for _ in range(20):
                 scene.apply_twist([0, 0, -1.0, 0, 0, 0], 0.1)  # camera z is down: upwards in the world

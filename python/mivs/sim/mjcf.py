@@ -16,6 +16,9 @@ def _lamp_position(k: int, t: float) -> tuple[float, float]:
     """Where lamp k is at task time t (s): on an ellipse, half a turn apart, 0.5 rad/s."""
     phase = k * np.pi + 0.8 + 0.5 * t
     return 0.5 * np.cos(phase), 0.4 * np.sin(phase)
+
+
+#: Boxes that the occlusion perturbation moves through the view.
 _OCCLUDERS = 3
 
 

@@ -37,7 +37,10 @@ __all__ = ["PERTURBATIONS", "SCENES", "GantryScene", "JointLimitError", "S_CV"]
 
 #: Rotation between the MuJoCo and the computer-vision camera frames (pi about x).
 S_CV = np.diag([1.0, -1.0, -1.0])
+#: The gantry's joints, base to camera: three slides, then yaw, pitch and roll.
 JOINTS = ("x", "y", "z", "yaw", "pitch", "roll")
+
+
 class JointLimitError(RuntimeError):
     """A commanded motion drove a gantry joint into its limit."""
 
