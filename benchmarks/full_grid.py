@@ -16,6 +16,8 @@ benchmarks/results/sweep_mi_grid21_160x120/part-NN.jsonl.gz. This script carries
    its tasks in a seeded order that interleaves rz0, so an unfinished run is a uniform
    random subsample of the grid at every rz0.
 
+``--hours 0`` runs nothing: it records what a sweep into OUT left (one stopped by hand).
+
 Every part must come from code that gives the same outcomes: a change to the results
 needs ``benchmarks/sweep_recheck.py`` on a part before the run goes on.
 """
@@ -83,15 +85,16 @@ def main(argv=None) -> None:
     ap.add_argument("--out", type=Path, default=Path("full-grid"))
     ap.add_argument("--parts", type=Path, default=PARTS, help="where the parts are kept (default: %(default)s)")
     args = ap.parse_args(argv)
-    if not args.hours > 0 or args.workers < 1:
-        raise SystemExit("full_grid.py: --hours must be > 0 and --workers >= 1")
+    if not args.hours >= 0 or args.workers < 1:
+        raise SystemExit("full_grid.py: --hours must be >= 0 and --workers >= 1")
     parts = recorded_parts(args.parts)
     earlier = load_parts(parts)
     results = args.out / "results.jsonl"
     if not results.exists():
         args.out.mkdir(parents=True, exist_ok=True)
         results.write_text("".join(json.dumps(r) + "\n" for r in earlier.values()))
-    run_for(args.hours, args.workers, args.out)
+    if args.hours > 0:
+        run_for(args.hours, args.workers, args.out)
     done, _ = load_results(results)  # a line cut by the stop is left out: its task runs next time
     changed = [tid for tid, r in done.items() if tid in earlier and not same_outcome(earlier[tid], r)]
     if changed:
