@@ -36,30 +36,19 @@ from pathlib import Path
 from machine import cpu_name
 from mivs import _core
 from mivs.sweep import load_results
+from table_i_records import load_parts, same_outcome
 from table_i_records import main as table_i_main
-from table_i_records import same_outcome
 
 ROOT = Path(__file__).resolve().parents[1]
 PARTS = ROOT / "benchmarks" / "results" / "sweep_mi_grid21_160x120"
 CLI = "import sys; from mivs.cli import main; sys.exit(main())"  # the `mivs` command of this interpreter
-SWEEP = ["--grid", "21", "--method", "mi", "--size", "160x120"]
+GRID = 21
+SWEEP = ["--grid", str(GRID), "--method", "mi", "--size", "160x120"]
+TASKS = GRID**3 * 6  # the six rz0 of Table I
 
 
 def recorded_parts(folder: Path) -> list[Path]:
     return sorted(folder.glob("part-*.jsonl.gz"))
-
-
-def load_parts(parts: list[Path]) -> dict:
-    done = {}
-    for path in parts:
-        part, bad = load_results(path)
-        if bad:
-            raise SystemExit(f"{path}: {'; '.join(bad)}")
-        for tid, rec in part.items():
-            if tid in done and not same_outcome(done[tid], rec):
-                raise SystemExit(f"{path}: task {tid} has another outcome than in an earlier part")
-            done[tid] = rec
-    return done
 
 
 def commit() -> str:
@@ -112,7 +101,7 @@ def main(argv=None) -> None:
         parts.append(path)
         print(f"full_grid.py: {len(new)} new records in {path}")
     total = len(earlier) + len(new)
-    print(f"full_grid.py: {total} of 55566 tasks recorded")
+    print(f"full_grid.py: {total} of {TASKS} tasks recorded")
     if parts:
         table_i_main([str(p) for p in parts] + ["--sample", "0"])
 

@@ -23,15 +23,11 @@ def same_outcome(a: dict, b: dict) -> bool:
     return meets(a, STRICT) == meets(b, STRICT) and meets(a, LOOSE) == meets(b, LOOSE) and a["reason"] == b["reason"]
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("records", nargs="+")
-    ap.add_argument("--grid", type=int, default=21)
-    ap.add_argument("--sample", type=int, default=400, help="starts per rz0 of the sweep; 0: the whole grid")
-    ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args(argv)
+def load_parts(paths) -> dict:
+    """The records of several files of one sweep, by id; stops on a bad line, an empty file, or
+    a task whose outcome differs between two files."""
     done = {}
-    for path in args.records:
+    for path in paths:
         part, bad = load_results(path)
         if bad or not part:
             raise SystemExit(f"{path}: {'; '.join(bad) or 'no records'}")
@@ -39,6 +35,17 @@ def main(argv=None):
             if tid in done and not same_outcome(done[tid], rec):
                 raise SystemExit(f"{path}: task {tid} has another outcome than in an earlier file")
             done[tid] = rec
+    return done
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("records", nargs="+")
+    ap.add_argument("--grid", type=int, default=21)
+    ap.add_argument("--sample", type=int, default=400, help="starts per rz0 of the sweep; 0: the whole grid")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    done = load_parts(args.records)
     tasks = grid_tasks(SweepConfig(grid=args.grid, sample=args.sample or None, seed=args.seed))
     prefix = completed_prefix(done, tasks, args.seed)
     if not prefix:
