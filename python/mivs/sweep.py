@@ -188,14 +188,14 @@ def run_one(cfg: SweepConfig, task: dict) -> dict:
     t0 = time.perf_counter()
     task_cfg = _task_config(cfg, task["start"])
     try:
-        check_task(task_cfg)
-    except ValueError as exc:  # e.g. the start sees nothing of the reference
-        return {**record, "converged": False, "reason": f"invalid start: {exc}", "iterations": 0,
-                "timing": {"task_s": time.perf_counter() - t0}}
-    try:
         out = run_task(task_cfg)
-    except ValueError as exc:  # a bug, not an outcome: kept in the record, the sweep goes on
-        return {**record, "converged": False, "reason": f"error during the task: {exc}", "iterations": 0,
+    except ValueError as exc:
+        try:
+            check_task(task_cfg)  # the checks run_task makes before it starts, alone
+            reason = f"error during the task: {exc}"  # a bug, not an outcome: kept, the sweep goes on
+        except ValueError:
+            reason = f"invalid start: {exc}"  # e.g. the start sees nothing of the reference
+        return {**record, "converged": False, "reason": reason, "iterations": 0,
                 "timing": {"task_s": time.perf_counter() - t0}}
     s = out.summary.to_dict()
     keys = ("converged", "reason", "iterations", "initial_error_t_m", "initial_error_r_deg", "final_error_t_m",

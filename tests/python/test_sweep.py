@@ -6,6 +6,7 @@ import signal
 
 import mivs.sweep as sweep
 import mivs.table as table
+import mivs.tasks
 import numpy as np
 import pytest
 from mivs.cli import main
@@ -84,6 +85,23 @@ def test_gzipped_records_load_as_the_plain_ones(tmp_path):
     plain = load_results(tmp_path / "r.jsonl")
     assert load_results(tmp_path / "r.jsonl.gz") == plain
     assert sorted(plain[0]) == ["a", "b"] and plain[1] == ["line 4: JSONDecodeError"]
+
+
+def test_a_task_that_cannot_run_is_a_record_with_its_reason(monkeypatch):
+    cfg = SweepConfig(grid=2, max_iter=5)
+    task = grid_tasks(cfg)[0]
+    # a start that looks away from the target sees nothing of the desired view
+    away = {**task, "start": [0.0, 0.0, 0.0, 0.0, 170.0, 0.0]}
+    record = sweep.run_one(cfg, away)
+    assert not record["converged"] and record["iterations"] == 0
+    assert record["reason"].startswith("invalid start: start: the desired view is not visible")
+
+    def broken_scene(*args, **kwargs):
+        raise ValueError("no scene")
+
+    monkeypatch.setattr(mivs.tasks, "task_scene", broken_scene)
+    record = sweep.run_one(cfg, task)
+    assert record["reason"] == "error during the task: no scene" and record["iterations"] == 0
 
 
 def test_a_killed_worker_loses_nothing(tmp_path, monkeypatch):
