@@ -76,6 +76,7 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     if not args.hours >= 0 or args.workers < 1:
         raise SystemExit("full_grid.py: --hours must be >= 0 and --workers >= 1")
+    checkout = commit()  # the code that runs; the tree may change while it does
     parts = recorded_parts(args.parts)
     earlier = load_parts(parts)
     results = args.out / "results.jsonl"
@@ -96,7 +97,7 @@ def main(argv=None) -> None:
         path.write_bytes(gzip.compress("".join(json.dumps(r) + "\n" for r in new).encode(), mtime=0))
         work = sum(r.get("timing", {}).get("task_s", 0.0) for r in new) / 3600.0
         info = {"records": len(new), "worker_hours": round(work, 2), "cpu": cpu_name(), "kernel_path": _core.PATH,
-                "checkout": commit(), "command": "mivs sweep " + " ".join(SWEEP)}
+                "checkout": checkout, "command": "mivs sweep " + " ".join(SWEEP)}
         path.with_name(f"part-{n:02d}.json").write_text(json.dumps(info, indent=2) + "\n")
         parts.append(path)
         print(f"full_grid.py: {len(new)} new records in {path}")
