@@ -1,0 +1,83 @@
+"""The bookkeeping of the whole-grid run kept in parts (benchmarks/full_grid.py,
+benchmarks/table_i_records.py): new records become the next part, a task whose outcome
+changed is refused, Table I is taken on the completed run-order prefix."""
+
+import gzip
+import json
+import sys
+from pathlib import Path
+
+import pytest
+from mivs.sweep import SweepConfig, grid_tasks, run_order
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+import full_grid  # noqa: E402
+import table_i_records  # noqa: E402
+
+
+def _record(task, converged=True):
+    error = 1e-5 if converged else 0.3
+    return {"id": task["id"], "rz0": task["rz0"], "grid": task["grid"], "start": task["start"],
+            "converged": converged, "reason": "at rest within tolerance" if converged else "iteration limit",
+            "iterations": 100, "final_error_t_m": error, "final_error_r_deg": error,
+            "initial_error_t_m": 1.0, "initial_error_r_deg": 10.0, "path_length_m": 1.2,
+            "geodesic_integral_m2": 0.1, "initial_visible_fraction": 1.0, "timing": {"task_s": 1.8}}
+
+
+def _write(path, records, gz=False):
+    text = "".join(json.dumps(r) + "\n" for r in records)
+    path.write_bytes(gzip.compress(text.encode())) if gz else path.write_text(text)
+
+
+@pytest.fixture
+def grid3():
+    """The first 3 x 6 tasks of a 3^3 grid's run order (three at each rz0)."""
+    return run_order(grid_tasks(SweepConfig(grid=3)), 0)[:18]
+
+
+def test_new_records_become_the_next_part_and_a_changed_outcome_is_refused(tmp_path, grid3, monkeypatch, capsys):
+    tables = []
+    monkeypatch.setattr(full_grid, "table_i_main", tables.append)
+    parts, out = tmp_path / "parts", tmp_path / "out"
+    parts.mkdir()
+    _write(parts / "part-01.jsonl.gz", [_record(t) for t in grid3[:6]], gz=True)
+
+    full_grid.main(["--hours", "0", "--out", str(out), "--parts", str(parts)])  # OUT made from the parts
+    assert sorted(full_grid.load_results(out / "results.jsonl")[0]) == sorted(t["id"] for t in grid3[:6])
+    assert not (parts / "part-02.jsonl.gz").exists()  # nothing new: no part
+
+    with (out / "results.jsonl").open("a") as f:  # what a sweep adds, and a line cut by its stop
+        f.write("".join(json.dumps(_record(t, converged=False)) + "\n" for t in grid3[6:10]) + '{"id": "rz0_')
+    full_grid.main(["--hours", "0", "--out", str(out), "--parts", str(parts)])
+    new, bad = full_grid.load_results(parts / "part-02.jsonl.gz")
+    assert sorted(new) == sorted(t["id"] for t in grid3[6:10]) and not bad
+    info = json.loads((parts / "part-02.json").read_text())
+    assert info["records"] == 4 and info["worker_hours"] == round(4 * 1.8 / 3600, 2)
+    assert info["kernel_path"] == full_grid._core.PATH and info["command"].startswith("mivs sweep --grid 21")
+    assert tables[-1] == [str(parts / "part-01.jsonl.gz"), str(parts / "part-02.jsonl.gz"), "--sample", "0"]
+    assert "10 of 55566 tasks recorded" in capsys.readouterr().out
+
+    changed = _record(grid3[0], converged=False)  # a task of part 01 that now fails
+    with (out / "results.jsonl").open("a") as f:
+        f.write("\n" + json.dumps(changed) + "\n")
+    with pytest.raises(SystemExit, match="1 tasks .* have another outcome than in the parts"):
+        full_grid.main(["--hours", "0", "--out", str(out), "--parts", str(parts)])
+    assert not (parts / "part-03.jsonl.gz").exists()
+
+
+def test_table_i_is_taken_on_the_completed_prefix_of_the_parts(tmp_path, grid3, capsys):
+    a, b = tmp_path / "a.jsonl", tmp_path / "b.jsonl.gz"
+    _write(a, [_record(t) for t in grid3[:6]])  # the first task at each rz0: converged
+    # the second at each rz0 failed; of the third, only rz0 0's done: rz0 0 has 3 in its prefix
+    _write(b, [_record(t, converged=False) for t in grid3[6:13]] + [_record(grid3[0])], gz=True)
+    table_i_records.main([str(a), str(b), "--grid", "3", "--sample", "0"])
+    rows = [line.split(" | ") for line in capsys.readouterr().out.splitlines()[2:]]
+    assert [(r[0], r[1], r[2].split()[0]) for r in rows] == [
+        ("| 0", "3", "33.3"), ("| 10", "2", "50.0"), ("| 20", "2", "50.0"), ("| 30", "2", "50.0"),
+        ("| 40", "2", "50.0"), ("| 50", "2", "50.0")]
+
+    _write(b, [_record(grid3[0], converged=False)], gz=True)
+    with pytest.raises(SystemExit, match="another outcome than in an earlier file"):
+        table_i_records.main([str(a), str(b), "--grid", "3", "--sample", "0"])
+    with pytest.raises(SystemExit, match="no task of the sweep's run order is done"):
+        table_i_records.main([str(a), "--grid", "5", "--sample", "0"])
