@@ -1,10 +1,11 @@
-"""The bookkeeping of the whole-grid run kept in parts (benchmarks/full_grid.py,
-benchmarks/table_i_records.py): new records become the next part, a task whose outcome
-changed is refused, Table I is taken on the completed run-order prefix."""
+"""The tools over a sweep's records (benchmarks/full_grid.py, table_i_records.py,
+sweep_recheck.py): new records become the next part, a task whose outcome changed is
+refused, Table I and the re-check take the completed run-order prefix."""
 
 import gzip
 import json
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -12,6 +13,7 @@ from mivs.sweep import SweepConfig, grid_tasks, run_order
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 import full_grid  # noqa: E402
+import sweep_recheck  # noqa: E402
 import table_i_records  # noqa: E402
 
 
@@ -81,3 +83,24 @@ def test_table_i_is_taken_on_the_completed_prefix_of_the_parts(tmp_path, grid3, 
         table_i_records.main([str(a), str(b), "--grid", "3", "--sample", "0"])
     with pytest.raises(SystemExit, match="no task of the sweep's run order is done"):
         table_i_records.main([str(a), "--grid", "5", "--sample", "0"])
+
+
+def test_the_recheck_reruns_the_first_tasks_of_the_run_order_and_names_each_changed_one(tmp_path, grid3,
+                                                                                         monkeypatch, capsys):
+    records = tmp_path / "r.jsonl"
+    _write(records, [_record(t) for t in reversed(grid3)])  # the file's order is not the run order
+    ran = []
+
+    def run_one(cfg, task):  # today's code: one task now fails
+        ran.append(task["id"])
+        return _record(task, converged=task["id"] != grid3[7]["id"])
+
+    monkeypatch.setattr(sweep_recheck, "run_one", run_one)
+    monkeypatch.setattr(sweep_recheck, "ProcessPoolExecutor", ThreadPoolExecutor)
+    sweep_recheck.main([str(records), "--first", "2", "--grid", "3", "--sample", "0", "--workers", "1"])
+    assert ran == [t["id"] for rz in range(6) for t in (grid3[rz], grid3[6 + rz])]
+    out = capsys.readouterr().out
+    assert "strict outcome equal on 11, stop reason equal on 11" in out
+    assert f"{grid3[7]['id']}: at rest within tolerance -> iteration limit" in out
+    with pytest.raises(SystemExit, match="hold the first 3 tasks of the run order, not 4"):
+        sweep_recheck.main([str(records), "--first", "4", "--grid", "3", "--sample", "0"])
