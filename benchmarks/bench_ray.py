@@ -30,7 +30,8 @@ import tempfile
 import time
 
 import numpy as np
-from mivs.sweep import SweepConfig, grid_tasks, load_results, run_order, run_sweep
+from mivs.sweep import SweepConfig, grid_tasks, run_order, run_sweep
+from table_i_records import load_parts
 
 FULL_GRID_TASKS = 21**3 * 6
 
@@ -96,10 +97,7 @@ def main(argv=None):
     print(f"\nRay's overhead over a local process: {overhead * 1e3:.0f} ms per task")
     source = f"this run's {n} tasks"
     if args.records:
-        by_id, bad = load_results(args.records)
-        if bad or not by_id:
-            raise SystemExit(f"{args.records}: {'; '.join(bad) or 'no records'}")
-        records = list(by_id.values())
+        records = list(load_parts([args.records]).values())
         source = f"{len(records)} records of {args.records}"
     # the order a sweep hands its tasks out, with each task's own duration
     by_id = {r["id"]: r["timing"]["task_s"] for r in records if "timing" in r}
