@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 from mivs import laws
-from mivs.sweep import STRICT, SweepConfig, _pool_run, grid_tasks
+from mivs.sweep import STRICT, SweepConfig, _pool_run, grid_tasks, rz_tag
 
 PAPER = {0: 26.7, 10: 27.6, 20: 25.2, 30: 21.0, 40: 12.4, 50: 1.8}  # Table I, convergence %
 
@@ -64,7 +64,7 @@ def main(argv=None):
         pick = np.random.default_rng(args.seed).choice(len(tasks), size=min(args.n, len(tasks)), replace=False)
         done: list[dict] = []
         t0 = time.perf_counter()
-        with open(out / f"rz{int(rz)}.jsonl", "w") as f:
+        with open(out / f"rz{rz_tag(rz)}.jsonl", "w") as f:
             def record(rec, f=f, done=done):
                 done.append(rec)
                 f.write(json.dumps(rec) + "\n")

@@ -13,6 +13,7 @@ is reported and its task run again.
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -79,6 +80,17 @@ class SweepConfig:
         self.resolved("size")  # checks the protocol
         if not self.rz:
             raise ValueError("rz: expected at least one angle")
+        angles = [float(a) for a in self.rz]
+        if not all(math.isfinite(a) and -180.0 <= a <= 180.0 for a in angles):
+            raise ValueError(f"rz: expected angles in [-180, 180] deg, got {self.rz}")
+        if len({rz_tag(a) for a in angles}) != len(angles):
+            raise ValueError(f"rz: expected distinct angles, got {self.rz}")
+        for name in ("extent_xy", "extent_z"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: expected a finite half-width > 0 m, got {value}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ValueError(f"seed: expected an integer >= 0, got {self.seed!r}")
         if isinstance(self.grid, bool) or int(self.grid) != self.grid or not 1 <= self.grid <= 101:
             raise ValueError(f"grid: expected 1 to 101 points per axis, got {self.grid}")
         if self.max_iter is not None and not (isinstance(self.max_iter, int) and self.max_iter >= 1):
@@ -140,6 +152,12 @@ def completed_prefix(results_by_id: dict, tasks: list[dict], seed: int) -> list[
     return out
 
 
+def rz_tag(rz: float) -> str:
+    """rz0 as task ids spell it: "10" for 10 deg, "12.5" for 12.5 (one tag per angle)."""
+    rz = float(rz) + 0.0  # -0.0 is 0
+    return str(int(rz)) if rz.is_integer() else repr(rz)
+
+
 def grid_tasks(cfg: SweepConfig) -> list[dict]:
     """Every task of the sweep: id, grid offsets (m), rz0 (deg), start offset; with
     ``cfg.sample``, the seeded sample of the grid's starts at each rz0."""
@@ -158,7 +176,7 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
                 for k, z in enumerate(zs):
                     if (i * n + j) * n + k not in keep:
                         continue
-                    tid = f"rz{int(rz)}_{i}_{j}_{k}"
+                    tid = f"rz{rz_tag(rz)}_{i}_{j}_{k}"
                     height = w_T_cd[2, 3] + z
                     if abs(x) < 1e-12 and abs(y) < 1e-12 and cfg.tilt == 0.0:
                         start = (0.0, 0.0, -z, 0.0, 0.0, float(rz))  # on the axis: no look-at needed

@@ -32,6 +32,21 @@ def test_grid_follows_the_paper_protocol():
     assert np.linalg.norm(side["start"][3:]) == pytest.approx(60.0, abs=0.1)
 
 
+@pytest.mark.parametrize(("setting", "message"), [
+    (dict(rz=(10.5, 10.7)), None), (dict(rz=(0, -0.0)), "rz: expected distinct angles"),
+    (dict(rz=(float("nan"),)), r"rz: expected angles in \[-180, 180\]"), (dict(rz=(200,)), "rz: expected angles"),
+    (dict(extent_xy=-1.0), "extent_xy: expected a finite half-width"), (dict(extent_z=float("inf")), "extent_z"),
+    (dict(seed=-1, sample=3), "seed: expected an integer >= 0")])
+def test_a_bad_grid_setting_is_named_and_every_task_has_its_own_id(setting, message):
+    cfg = SweepConfig(grid=2, **setting)
+    if message:
+        with pytest.raises(ValueError, match=message):
+            cfg.validate()
+        return
+    ids = [t["id"] for t in grid_tasks(cfg.validate())]
+    assert len(set(ids)) == len(ids) == 16 and ids[0] == "rz10.5_0_0_0" and ids[8] == "rz10.7_0_0_0"
+
+
 def test_table_metrics_on_hand_made_records():
     recs = [
         {"id": "a", "rz0": 0.0, "iterations": 5, "initial_error_t_m": 1.0, "final_error_t_m": 1e-4,
@@ -141,6 +156,8 @@ def test_sweep_cli(tmp_path, capsys):
     assert "| 0 | 8 |" in capsys.readouterr().out
     assert main(["sweep", "--rz", "zero", "--out", str(tmp_path)]) == 2
     assert main(["sweep", "--grid", "0", "--out", str(tmp_path)]) == 2
+    assert main(["sweep", "--rz", "0,0", "--out", str(tmp_path)]) == 2
+    assert main(["sweep", "--sample", "3", "--seed", "-1", "--out", str(tmp_path)]) == 2
 
 
 def test_convergence_hull_of_known_shapes():
