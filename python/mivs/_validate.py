@@ -66,6 +66,13 @@ def as_bins(bins) -> int:
     return int(bins)
 
 
+def as_seed(seed, name: str = "seed") -> int:
+    """A seed of numpy's default_rng: an integer >= 0."""
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ValueError(f"{name}: expected an integer >= 0, got {seed!r}")
+    return int(seed)
+
+
 def as_positive(value, name: str) -> float:
     try:
         out = float(value)

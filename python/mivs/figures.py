@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from . import _core
+from ._validate import as_seed
 from .camera import CameraIntrinsics
 from .geometry import pose_from_offset
 from .information import mutual_information
@@ -42,6 +43,7 @@ def _perturbed_texture(texture, condition, occluder):
 
 def cost_profiles(texture=None, t=None, seed=0) -> dict:
     """Fig. 2: {condition: {"t": t, "MI_256", "MI_64", "MI_8", "MI_final", "SSD"}} along t_x (m)."""
+    seed = as_seed(seed)
     camera = CameraIntrinsics.from_fovy(60.0, 320, 240)
     texture = load_texture("coffee") if texture is None else texture
     scene = _scene(texture, camera)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import laws
+from ._validate import as_seed
 from .protocol import desired_pose, look_at_start, view_centre
 from .table import (  # noqa: F401 - the sweep's records and tables, published here first
     LOOSE,
@@ -89,8 +90,7 @@ class SweepConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: expected a finite half-width > 0 m, got {value}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise ValueError(f"seed: expected an integer >= 0, got {self.seed!r}")
+        as_seed(self.seed)
         if isinstance(self.grid, bool) or int(self.grid) != self.grid or not 1 <= self.grid <= 101:
             raise ValueError(f"grid: expected 1 to 101 points per axis, got {self.grid}")
         if self.max_iter is not None and not (isinstance(self.max_iter, int) and self.max_iter >= 1):

@@ -63,6 +63,7 @@ def test_a_diverging_task_is_a_result_not_an_error(tmp_path):
         (["servo", "--gain", "-1", "--renderer", "planar"], "gain"),
         (["servo", "--out", "/proc/forbidden", "--renderer", "planar", "--max-iter", "1"], "out"),
         (["servo", "--tilt", "80", "--renderer", "planar"], "tilt"),
+        (["servo", "--seed", "-2", "--renderer", "planar"], "seed: expected an integer >= 0"),
         (["sweep", "--tilt", "-70", "--grid", "1"], "tilt"),
         (["sweep", "--stall", "-1", "--grid", "1"], "stall"),
         (["sweep", "--size", "320by240", "--grid", "1"], "size"),

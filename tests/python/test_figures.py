@@ -1,6 +1,7 @@
 """The cost-function studies (Figs. 2, 4 and the Appendix)."""
 
 import numpy as np
+import pytest
 from mivs.cli import main
 from mivs.figures import CONDITIONS, cost_profiles, derivative_profiles
 
@@ -14,6 +15,11 @@ def test_fig2_every_mi_peaks_at_the_desired_pose():
             assert p["t"][np.argmax(p[name])] == 0.0, (condition, name)
     nominal = prof["nominal"]
     assert nominal["t"][np.argmin(nominal["SSD"])] == 0.0
+
+
+def test_fig2_names_a_bad_seed():
+    with pytest.raises(ValueError, match="seed: expected an integer >= 0, got 1.5"):
+        cost_profiles(seed=1.5)
 
 
 def test_fig4_the_gradient_ascent_domain_is_wider_than_the_concave_one():

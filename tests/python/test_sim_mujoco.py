@@ -32,6 +32,11 @@ def gantry(texture):
         yield scene
 
 
+def test_a_bad_seed_is_named_before_the_scene_is_built(texture):
+    with pytest.raises(ValueError, match="seed: expected an integer >= 0, got -1"):
+        GantryScene(texture, 2.4, seed=-1)
+
+
 def test_intrinsics_come_from_fovy(gantry):
     cam = gantry.camera
     assert cam.px == pytest.approx(120.0 / np.tan(np.radians(30.0)))
