@@ -137,7 +137,7 @@ def add_navigate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--learn-texture", default=_default(NavigationConfig, "learn_texture"))
     p.add_argument("--texture", default=_default(NavigationConfig, "texture"))
     p.add_argument("--path", default=_default(NavigationConfig, "path"),
-                   help="line, square, circle, or a file of 'x y' lines (m)")
+                   help="line, square, circle, or a file of 'x y' lines (m, from the map's centre; on the map)")
     p.add_argument("--method", choices=NAVIGATION_METHODS, default=_default(NavigationConfig, "method"))
     p.add_argument("--renderer", choices=("planar", "mujoco"), default=_default(NavigationConfig, "renderer"))
     p.add_argument("--out", default="mivs-navigate")

@@ -101,9 +101,16 @@ def _scene(cfg: NavigationConfig, texture, camera: CameraIntrinsics):
 
 def learn_path(cfg: NavigationConfig, camera: CameraIntrinsics):
     """Reference images over the learning texture: (poses, images)."""
+    positions = path_positions(cfg)
     scene = _scene(cfg, cfg.learn_texture, camera)
     try:
-        poses = [fronto_parallel_pose(cfg.height, x, y) for x, y in path_positions(cfg)]
+        half = np.array([scene.scene.width_m, scene.scene.height_m]) / 2.0
+        off = np.flatnonzero((np.abs(positions) > half + 1e-9).any(axis=1))  # a path along the edge is on it
+        if off.size:
+            x, y = positions[off[0]]
+            raise ValueError(f"path: a reference image at ({x:.2f}, {y:.2f}) m is beyond the map "
+                             f"(|x| <= {half[0]:.2f}, |y| <= {half[1]:.2f} m)")
+        poses = [fronto_parallel_pose(cfg.height, x, y) for x, y in positions]
         images = [scene.reference(p) for p in poses]
     finally:
         scene.close()

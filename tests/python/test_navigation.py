@@ -2,10 +2,11 @@
 
 import json
 
+import mivs
 import numpy as np
 import pytest
 from mivs.cli import main
-from mivs.navigation import NavigationConfig, path_positions, run_navigation
+from mivs.navigation import NavigationConfig, learn_path, path_positions, run_navigation
 
 
 def test_paths_are_resampled_at_the_spacing(tmp_path):
@@ -21,6 +22,10 @@ def test_paths_are_resampled_at_the_spacing(tmp_path):
         path_positions(NavigationConfig(path=str(f)))
     with pytest.raises(ValueError, match="path"):
         path_positions(NavigationConfig(path="zigzag"))
+    f.write_text("0 0\n3 0\n")  # leaves the 2.4 m wide map at x = 1.2 m
+    with pytest.raises(ValueError, match=r"path: a reference image at \(1\.25, 0\.00\) m is beyond the map "
+                                         r"\(\|x\| <= 1\.20"):
+        learn_path(NavigationConfig(path=str(f)), mivs.CameraIntrinsics.from_fovy(60.0, 320, 240))
 
 
 def test_mi_replays_the_map_path_over_the_satellite_image_and_ssd_does_not():
