@@ -207,7 +207,8 @@ class GlobalMIServo:
             self.switch_reason = f"estimated error {et * 1000:.0f} mm, {er:.1f} deg"
             return self.fine.velocity(img)
         v = self._approach(self.estimate)
-        self.estimate = self.estimate @ expm_twist(v * self.dt)  # where the camera will be
+        if np.isfinite(v).all():  # else the servo loop ends the task on the non-finite velocity
+            self.estimate = self.estimate @ expm_twist(v * self.dt)  # where the camera will be
         return v
 
     def _approach(self, cd_T_c: np.ndarray) -> np.ndarray:

@@ -266,6 +266,9 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
             if reason:
                 return finish(Status.LAW_FAILURE, reason)
         res.velocities.append(v)
+        with np.errstate(over="ignore"):
+            if not np.isfinite(v * dt).all():  # the step overflows: no pose to move to
+                return finish(Status.NON_FINITE, "non-finite pose")
         try:
             with np.errstate(over="ignore", invalid="ignore"):  # checked just below
                 new_pose = move(pose, v, dt)

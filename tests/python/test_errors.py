@@ -198,3 +198,17 @@ def test_uint8_and_float_inputs_agree(images, cam):
     assert mivs.mutual_information(a8, ref8) == mivs.mutual_information(a8.astype(float), ref8.astype(float))
     f32 = mivs.mutual_information(a8.astype(np.float32), ref8)
     assert f32 == mivs.mutual_information(a8, ref8)
+
+
+@pytest.mark.parametrize(("call", "match"), [
+    (lambda: mivs.expm_twist([0.0, 0.0, np.nan, 0.0, 0.0, 0.0]), r"twist: expected 6 finite numbers \(vx"),
+    (lambda: mivs.expm_twist([0.1, 0.2]), "twist: expected 6 finite numbers"),
+    (lambda: mivs.pose_from_offset(np.eye(4), [0, 0, np.inf, 0, 0, 0]), r"offset: expected 6 finite numbers \(tx"),
+    (lambda: mivs.pose_from_offset(np.eye(4), "far"), "offset: expected 6 finite numbers"),
+    (lambda: mivs.pose_from_offset(np.eye(3), np.zeros(6)), r"w_T_cd: expected a 4x4 pose, got shape \(3, 3\)"),
+    (lambda: mivs.pose_error(np.full((4, 4), np.nan), np.eye(4)), "w_T_c: expected a finite 4x4 pose"),
+    (lambda: mivs.pose_error(np.eye(4), np.eye(3)), "w_T_cd: expected a 4x4 pose"),
+])
+def test_the_pose_helpers_name_a_bad_pose_or_twist(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
