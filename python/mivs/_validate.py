@@ -73,6 +73,30 @@ def as_seed(seed, name: str = "seed") -> int:
     return int(seed)
 
 
+def as_vector6(values, name: str, what: str) -> np.ndarray:
+    """``values`` as 6 finite floats, or a ValueError naming ``name``."""
+    try:
+        out = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected 6 finite numbers {what}, got {values!r}") from None
+    if out.size != 6 or not np.isfinite(out).all():
+        raise ValueError(f"{name}: expected 6 finite numbers {what}, got {np.array2string(out.ravel())}")
+    return out.reshape(6)
+
+
+def as_pose(t, name: str) -> np.ndarray:
+    """``t`` as a finite 4x4 float array, or a ValueError naming ``name``."""
+    try:
+        out = np.asarray(t, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a 4x4 pose, got {t!r}") from None
+    if out.shape != (4, 4):
+        raise ValueError(f"{name}: expected a 4x4 pose, got shape {out.shape}")
+    if not np.isfinite(out).all():
+        raise ValueError(f"{name}: expected a finite 4x4 pose, got non-finite values")
+    return out
+
+
 def as_positive(value, name: str) -> float:
     try:
         out = float(value)

@@ -4,33 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._validate import as_pose, as_vector6
+
 __all__ = ["expm_twist", "pose_error", "pose_from_offset", "rotation_angle_deg"]
 
 _SMALL_ANGLE = 1e-9
-
-
-def _six(values, name: str, what: str) -> np.ndarray:
-    """``values`` as 6 finite floats, or a ValueError naming ``name``."""
-    try:
-        out = np.asarray(values, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected 6 finite numbers {what}, got {values!r}") from None
-    if out.size != 6 or not np.isfinite(out).all():
-        raise ValueError(f"{name}: expected 6 finite numbers {what}, got {np.array2string(out.ravel())}")
-    return out.reshape(6)
-
-
-def _pose(t, name: str) -> np.ndarray:
-    """``t`` as a finite 4x4 float array, or a ValueError naming ``name``."""
-    try:
-        out = np.asarray(t, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a 4x4 pose, got {t!r}") from None
-    if out.shape != (4, 4):
-        raise ValueError(f"{name}: expected a 4x4 pose, got shape {out.shape}")
-    if not np.isfinite(out).all():
-        raise ValueError(f"{name}: expected a finite 4x4 pose, got non-finite values")
-    return out
 
 
 def _hat(w: np.ndarray) -> np.ndarray:
@@ -42,7 +20,7 @@ def expm_twist(v) -> np.ndarray:
 
     A camera moving with v for dt goes to ``w_T_c @ expm_twist(v * dt)``.
     """
-    v = _six(v, "twist", "(vx, vy, vz, wx, wy, wz)")
+    v = as_vector6(v, "twist", "(vx, vy, vz, wx, wy, wz)")
     w = v[3:]
     th = float(np.linalg.norm(w))
     k = _hat(w)
@@ -69,7 +47,7 @@ def rotation_angle_deg(r: np.ndarray) -> float:
 
 def pose_error(w_T_c: np.ndarray, w_T_cd: np.ndarray) -> tuple[float, float]:
     """(translation norm in m, rotation angle in deg) between current and desired pose."""
-    cd_T_c = np.linalg.inv(_pose(w_T_cd, "w_T_cd")) @ _pose(w_T_c, "w_T_c")
+    cd_T_c = np.linalg.inv(as_pose(w_T_cd, "w_T_cd")) @ as_pose(w_T_c, "w_T_c")
     return float(np.linalg.norm(cd_T_c[:3, 3])), rotation_angle_deg(cd_T_c[:3, :3])
 
 
@@ -79,7 +57,7 @@ def pose_from_offset(w_T_cd: np.ndarray, offset) -> np.ndarray:
     Translations in metres, rotations in degrees (a rotation vector), applied as
     w_T_c = w_T_cd @ [R(r), t].
     """
-    o = _six(offset, "offset", "(tx, ty, tz, rx, ry, rz)")
+    o = as_vector6(offset, "offset", "(tx, ty, tz, rx, ry, rz)")
     t = expm_twist(np.concatenate([np.zeros(3), np.radians(o[3:])]))
     t[:3, 3] = o[:3]
-    return _pose(w_T_cd, "w_T_cd") @ t
+    return as_pose(w_T_cd, "w_T_cd") @ t

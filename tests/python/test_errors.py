@@ -212,3 +212,18 @@ def test_uint8_and_float_inputs_agree(images, cam):
 def test_the_pose_helpers_name_a_bad_pose_or_twist(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_the_planar_scene_names_a_bad_size_or_pose():
+    from mivs.sim import PlanarScene
+
+    cam = mivs.CameraIntrinsics.from_fovy(60, 32, 24)
+    texture = np.tile(np.arange(64.0), (48, 1))
+    with pytest.raises(ValueError, match=r"size: expected \(width, height\) in pixels, integers >= 1, got \(0, 24\)"):
+        PlanarScene(texture, 1.0, cam, size=(0, 24))
+    scene = PlanarScene(texture, 1.0, cam, size=(32, 24))
+    for call in (scene.render, scene.depth, scene.homography):
+        with pytest.raises(ValueError, match="w_T_c: expected a finite 4x4 pose"):
+            call(np.full((4, 4), np.nan))
+    with pytest.raises(ValueError, match=r"w_T_c: expected a 4x4 pose, got shape \(3, 3\)"):
+        scene.render(np.eye(3))

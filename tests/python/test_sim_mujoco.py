@@ -37,6 +37,19 @@ def test_a_bad_seed_is_named_before_the_scene_is_built(texture):
         GantryScene(texture, 2.4, seed=-1)
 
 
+def test_the_gantry_names_a_bad_pose_or_twist(gantry):
+    before = gantry.joints().copy()
+    with pytest.raises(ValueError, match=r"w_T_c: expected a 4x4 pose, got shape \(3, 3\)"):
+        gantry.set_pose(np.eye(3))
+    with pytest.raises(ValueError, match="w_T_c: expected a finite 4x4 pose"):
+        gantry.render(np.full((4, 4), np.nan))
+    with pytest.raises(ValueError, match=r"v: expected 6 finite numbers \(vx"):
+        gantry.apply_twist([np.nan, 0, 0, 0, 0, 0], 0.04)
+    with pytest.raises(ValueError, match="dt: expected a finite value > 0"):
+        gantry.apply_twist(np.zeros(6), -1.0)
+    assert np.array_equal(gantry.joints(), before)  # nothing moved
+
+
 def test_intrinsics_come_from_fovy(gantry):
     cam = gantry.camera
     assert cam.px == pytest.approx(120.0 / np.tan(np.radians(30.0)))

@@ -22,7 +22,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # read once, when mujoco is imported
 
 import numpy as np  # noqa: E402
 
-from .._validate import as_choice, as_image, as_positive, as_seed  # noqa: E402
+from .._validate import as_choice, as_image, as_pose, as_positive, as_seed, as_vector6  # noqa: E402
 from ..camera import CameraIntrinsics  # noqa: E402
 from .common import NOISE_SIGMA, PERTURBATIONS, SCENES  # noqa: E402
 from .mjcf import _LAMP_HEIGHT, _lamp_position, _png, _scene_xml, drape_heights  # noqa: E402
@@ -141,8 +141,9 @@ class GantryScene:
         JointLimitError
             If the pose lies outside the gantry's joint ranges.
         """
-        r = np.asarray(w_T_c)[:3, :3] @ S_CV  # MuJoCo camera axes; R = Rz(yaw) Ry(pitch) Rx(roll)
-        p = np.asarray(w_T_c)[:3, 3]
+        w_T_c = as_pose(w_T_c, "w_T_c")
+        r = w_T_c[:3, :3] @ S_CV  # MuJoCo camera axes; R = Rz(yaw) Ry(pitch) Rx(roll)
+        p = w_T_c[:3, 3]
         pitch = np.arctan2(-r[2, 0], np.hypot(r[0, 0], r[1, 0]))
         q = np.array([p[0], p[1], p[2], np.arctan2(r[1, 0], r[0, 0]), pitch, np.arctan2(r[2, 1], r[2, 2])])
         outside = (q < self._lo) | (q > self._hi)
@@ -165,9 +166,9 @@ class GantryScene:
             When a joint reached its limit (the gantry stops there).
         """
         m, d = self.model, self.data
-        v = np.asarray(v, dtype=float).reshape(6)
+        v = as_vector6(v, "v", "(vx, vy, vz, wx, wy, wz)")
+        h = as_positive(dt, "dt") / substeps
         qvel = np.zeros(m.nv)
-        h = dt / substeps
         for _ in range(substeps):
             r = d.cam_xmat[self._cam].reshape(3, 3) @ S_CV
             xi = np.concatenate([r @ v[:3], r @ v[3:]])

@@ -9,7 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .._validate import as_image, as_positive
+from .._validate import as_image, as_pose, as_positive
 from ..camera import CameraIntrinsics
 
 __all__ = ["PlanarScene", "background_level", "fronto_parallel_pose"]
@@ -63,7 +63,7 @@ class PlanarScene:
         self.background = background_level(background, self.texture)
         self.width_m = as_positive(width_m, "width_m")
         self.camera = camera
-        self.size = (int(size[0]), int(size[1]))
+        self.size = image_size(size)
         self.interpolation = interpolation
         ht, wt = self.texture.shape
         self.height_m = self.width_m * ht / wt
@@ -83,6 +83,7 @@ class PlanarScene:
 
     def homography(self, w_T_c: np.ndarray) -> np.ndarray:
         """3x3 map from image pixels to texture pixels for the camera pose w_T_c."""
+        w_T_c = as_pose(w_T_c, "w_T_c")
         r, c = w_T_c[:3, :3], w_T_c[:3, 3]
         m = r @ self._cached()[0]  # pixel -> world ray direction
         # ray c + lam d meets z = 0 at (c_xy d_z - c_z d_xy) / d_z
@@ -91,6 +92,7 @@ class PlanarScene:
 
     def depth(self, w_T_c: np.ndarray) -> np.ndarray:
         """Depth (m, along the optical axis) of the plane at each pixel; inf where the ray misses it."""
+        w_T_c = as_pose(w_T_c, "w_T_c")
         k_inv, (u, v), _ = self._cached()
         rays = k_inv @ np.stack([u.ravel(), v.ravel(), np.ones(u.size)])  # z = 1
         dz = (w_T_c[:3, :3] @ rays)[2]
@@ -107,6 +109,7 @@ class PlanarScene:
         # so the images, and every servo result after them, depended on the machine.
         # perspectiveTransform maps each pixel on its own and remap reads each pixel's
         # position alone: the same image whatever the thread count.
+        w_T_c = as_pose(w_T_c, "w_T_c")
         where = cv2.perspectiveTransform(self._cached()[2], self.homography(w_T_c))  # float32, as the points
         img = cv2.remap(self._texture32, where, None, self.interpolation,
                         borderMode=cv2.BORDER_CONSTANT, borderValue=self.background)
@@ -147,6 +150,18 @@ class PlanarScene:
             self._points = np.dstack(self._pixels).astype(np.float32)
             self._cache_key = key
         return self._k_inv, self._pixels, self._points
+
+
+def image_size(size) -> tuple[int, int]:
+    """``size`` as (width, height) in pixels, both integers >= 1."""
+    try:
+        w, h = size
+        ok = all(float(x).is_integer() and x >= 1 for x in (w, h))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"size: expected (width, height) in pixels, integers >= 1, got {size!r}")
+    return int(w), int(h)
 
 
 def background_level(background, texture: np.ndarray) -> float:
