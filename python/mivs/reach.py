@@ -11,6 +11,7 @@ textures and writes the tables and the success map of docs/results.md.
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 
 import numpy as np
@@ -75,10 +76,12 @@ def failure_mode(summary: dict) -> str:
 
 def run_case(texture, start, method: str = "mi", *, max_iter: int = 1500, **config) -> dict:
     """One case: a JSON-ready record (converged, strict, mode, iterations, errors, time).
+    ``texture``: a grey image, a shipped texture's name or an image file (as TaskConfig's).
     ``config``: TaskConfig fields, and settings of its stop rule (``stall_window=300``)."""
     t0 = time.perf_counter()
     stop = {k: config.pop(k) for k in list(config) if k in STOP_FIELDS}
-    cfg = TaskConfig(method=method, renderer="planar", texture=np.asarray(texture), start=tuple(start),
+    texture = texture if isinstance(texture, (str, os.PathLike)) else np.asarray(texture)  # a name, file or image
+    cfg = TaskConfig(method=method, renderer="planar", texture=texture, start=tuple(start),
                      stop=task_stop(max_iter=max_iter, **stop), **config)
     s = run_task(cfg).summary.to_dict()
     return {"converged": s["converged"], "strict": s["final_error_t_m"] < 1e-3 and s["final_error_r_deg"] < 0.1,

@@ -71,6 +71,8 @@ def convergence_hull(points):
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     """95 % Wilson interval of a binomial proportion k / n, in %."""
+    if not 0 <= k <= n:
+        raise ValueError(f"wilson: expected 0 <= k <= n, got k = {k}, n = {n}")
     if n == 0:
         return math.nan, math.nan
     p, d = k / n, 1.0 + z * z / n

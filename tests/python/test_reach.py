@@ -200,6 +200,12 @@ def test_a_reach_case_the_printed_law_fails_converges(coffee):
     assert ours["converged"] and ours["strict"], ours["mode"]
 
 
+def test_a_reach_case_takes_a_texture_by_name_as_the_image(coffee):
+    start = (0.05, -0.03, 0.02, 2.0, -1.0, 3.0)
+    by_name, by_image = run_case("coffee", start, max_iter=3), run_case(coffee, start, max_iter=3)
+    assert by_name["iterations"] == 3 and by_name["final_error_t_m"] == by_image["final_error_t_m"]
+
+
 def test_failure_modes_are_named():
     base = {"converged": False}
     assert failure_mode({**base, "reason": "diverged"}) == "diverged"

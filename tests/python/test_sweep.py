@@ -47,6 +47,12 @@ def test_a_bad_grid_setting_is_named_and_every_task_has_its_own_id(setting, mess
     assert len(set(ids)) == len(ids) == 16 and ids[0] == "rz10.5_0_0_0" and ids[8] == "rz10.7_0_0_0"
 
 
+def test_the_wilson_interval_refuses_more_successes_than_trials():
+    assert all(np.isnan(table.wilson(0, 0)))  # no trials
+    with pytest.raises(ValueError, match="wilson: expected 0 <= k <= n, got k = 3, n = 2"):
+        table.wilson(3, 2)
+
+
 def test_table_metrics_on_hand_made_records():
     recs = [
         {"id": "a", "rz0": 0.0, "iterations": 5, "initial_error_t_m": 1.0, "final_error_t_m": 1e-4,
