@@ -14,6 +14,7 @@ from enum import Enum
 
 import numpy as np
 
+from ._validate import as_positive
 from .geometry import expm_twist, pose_error
 
 __all__ = ["Safety", "ServoResult", "Status", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]
@@ -217,8 +218,15 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
         A diverged or stalled task is a normal result, ``converged=False`` with
         its ``reason``.
     """
-    stop = stop or StopRule()
-    safety = safety or Safety()
+    stop = StopRule() if stop is None else stop
+    safety = Safety() if safety is None else safety
+    if not isinstance(stop, StopRule):
+        raise ValueError(f"stop: expected a StopRule, got {stop!r}")
+    if not isinstance(safety, Safety):
+        raise ValueError(f"safety: expected a Safety, got {safety!r}")
+    if not callable(getattr(law, "velocity", None)):
+        raise ValueError(f"law: expected an object with velocity(image), got {law!r}")
+    dt = as_positive(dt, "dt")
     move = move or (lambda pose, v, h: pose @ expm_twist(v * h))
     res = ServoResult()
     res.events["saturated_iterations"] = 0

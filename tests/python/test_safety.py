@@ -170,3 +170,17 @@ def test_a_run_within_tolerance_at_the_iteration_limit_says_so():
 def test_bad_stall_rules_are_refused(kw, match):
     with pytest.raises(ValueError, match=match):
         StopRule(**kw)
+
+
+@pytest.mark.parametrize(("kw", "match"), [({"dt": 0.0}, "dt: expected a finite value > 0"),
+                                           ({"dt": float("nan")}, "dt: expected a finite value > 0"),
+                                           ({"stop": "fast"}, "stop: expected a StopRule"),
+                                           ({"safety": 3}, "safety: expected a Safety")])
+def test_bad_loop_settings_are_refused_before_the_first_image(kw, match):
+    with pytest.raises(ValueError, match=match):
+        servo_loop(lambda pose: np.zeros((4, 4)), ConstantLaw([0.0] * 6), START, DESIRED, **kw)
+
+
+def test_a_law_without_velocity_is_refused():
+    with pytest.raises(ValueError, match="law: expected an object with velocity"):
+        servo_loop(lambda pose: np.zeros((4, 4)), None, START, DESIRED)
