@@ -281,7 +281,10 @@ def run_sweep(cfg: SweepConfig, out_dir, *, workers: int = 1, backend: str = "lo
     if int(workers) < 1:
         raise ValueError(f"workers: expected >= 1, got {workers}")
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise ValueError(f"out_dir: cannot make the folder {out}: a file is in the way") from None
     (out / "sweep.json").write_text(json.dumps(asdict(cfg), indent=2) + "\n")
     path = out / "results.jsonl"
     tasks = grid_tasks(cfg)

@@ -53,6 +53,12 @@ def test_the_wilson_interval_refuses_more_successes_than_trials():
         table.wilson(3, 2)
 
 
+def test_a_sweep_into_a_file_is_refused(tmp_path):
+    (tmp_path / "taken").write_text("")
+    with pytest.raises(ValueError, match="out_dir: cannot make the folder .*taken: a file is in the way"):
+        run_sweep(SweepConfig(grid=1, max_iter=1), tmp_path / "taken")
+
+
 def test_table_metrics_on_hand_made_records():
     recs = [
         {"id": "a", "rz0": 0.0, "iterations": 5, "initial_error_t_m": 1.0, "final_error_t_m": 1e-4,
