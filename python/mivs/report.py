@@ -112,6 +112,21 @@ def write_comparison(outcomes, directory) -> None:
     (d / "summary.md").write_text(comparison_table(outcomes))
 
 
+def _read_json(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"from: {path} is not valid JSON ({exc})") from None
+
+
+def _figure_of(path: Path, plot, *args) -> Path:
+    """``plot(*args)``; a file that is not what mivs writes there is a ValueError naming it."""
+    try:
+        return plot(*args)
+    except (KeyError, TypeError, IndexError, AttributeError) as exc:
+        raise ValueError(f"from: {path} is not an output of mivs ({type(exc).__name__}: {exc})") from None
+
+
 def figures_from(sources, out_dir) -> list:
     """Figures from earlier outputs: result.json (Fig. 5/6), summary.json (Fig. 11), results.jsonl (Fig. 9)."""
     made = []
@@ -122,19 +137,24 @@ def figures_from(sources, out_dir) -> list:
         tag = d.name or "run"
         found = False
         if (d / "result.json").is_file():
-            data = json.loads((d / "result.json").read_text())
-            if "history" in data:
-                made.append(plot_history(data["history"], data.get("method", "mi"), Path(out_dir) / f"fig5_{tag}.png"))
+            data = _read_json(d / "result.json")
+            if isinstance(data, dict) and "history" in data:
+                made.append(_figure_of(d / "result.json", plot_history, data["history"], data.get("method", "mi"),
+                                       Path(out_dir) / f"fig5_{tag}.png"))
                 found = True
         if (d / "summary.json").is_file():
-            made.append(plot_comparison_summary(json.loads((d / "summary.json").read_text()),
-                                                Path(out_dir) / f"fig11_{tag}.png"))
+            made.append(_figure_of(d / "summary.json", plot_comparison_summary, _read_json(d / "summary.json"),
+                                   Path(out_dir) / f"fig11_{tag}.png"))
             found = True
         if (d / "results.jsonl").is_file():
             good, _ = load_results(d / "results.jsonl")
             results = list(good.values())
-            for rz in sorted({r["rz0"] for r in results}):
-                made.append(plot_convergence_domain(results, Path(out_dir) / f"fig9_{tag}_rz{rz:.0f}.png", rz0=rz))
+
+            def fig9(results=results, tag=tag):
+                return [plot_convergence_domain(results, Path(out_dir) / f"fig9_{tag}_rz{rz + 0.0:g}.png", rz0=rz)
+                        for rz in sorted({r["rz0"] for r in results})]
+
+            made.extend(_figure_of(d / "results.jsonl", fig9))
             found = True
         if not found:
             raise ValueError(f"from: {d} holds no result.json, summary.json or results.jsonl")

@@ -1,5 +1,7 @@
 """The cost-function studies (Figs. 2, 4 and the Appendix)."""
 
+import re
+
 import numpy as np
 import pytest
 from mivs.cli import main
@@ -46,3 +48,16 @@ def test_figures_from_earlier_outputs(tmp_path):
     for name in ("fig5_servo.png", "fig11_compare.png", "fig9_sweep_rz0.png", "fig2_costs.png"):
         assert (out / name).stat().st_size > 0, name
     assert main(["figures", "--from", str(tmp_path / "nothing"), "--out", str(out)]) == 2
+
+
+@pytest.mark.parametrize(("name", "text", "match"), [
+    ("result.json", "{bad", r"result.json is not valid JSON"),
+    ("summary.json", '{"mi": 1}', r"summary.json is not an output of mivs \(TypeError"),
+    ("results.jsonl", '{"id": "a"}\n', r"results.jsonl is not an output of mivs \(KeyError"),
+])
+def test_figures_from_a_file_mivs_did_not_write_name_it(tmp_path, capsys, name, text, match):
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / name).write_text(text)
+    assert main(["figures", "--from", str(tmp_path / "run"), "--out", str(tmp_path / "figs")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(match, err[0]), err
