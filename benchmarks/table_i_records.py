@@ -8,19 +8,46 @@ this prints ``mivs.sweep.table_i`` on the longest prefix of that order done at e
 (``completed_prefix``), so a sweep stopped early still gives a uniform random subsample
 per row, with its Wilson interval. Several files are the parts of one sweep (run on
 different days or machines): a task in two of them must have the same outcome in both.
---sample 0: a sweep of the whole grid.
+--sample 0: a sweep of the whole grid. A second table gives how the runs of the prefix ended
+(``mivs.reach.failure_mode``).
 """
 
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 
+from mivs.reach import failure_mode
 from mivs.sweep import LOOSE, STRICT, SweepConfig, completed_prefix, grid_tasks, load_results, meets, table_i
 
 
 def same_outcome(a: dict, b: dict) -> bool:
     """Whether two records of one task agree on what Table I counts."""
     return meets(a, STRICT) == meets(b, STRICT) and meets(a, LOOSE) == meets(b, LOOSE) and a["reason"] == b["reason"]
+
+
+#: How a run ended, the columns of the second table: converged (strict), then failure_mode's.
+ENDINGS = ("converged", "still moving", "local optimum", "left the workspace", "diverged", "lost the view")
+
+
+def ending(record: dict) -> str:
+    """The column of ENDINGS a record falls in ("converged": within STRICT), or "other"."""
+    if meets(record, STRICT):
+        return "converged"
+    mode = failure_mode({**record, "converged": False})
+    return mode if mode in ENDINGS else "other"
+
+
+def endings_table(prefix: list[dict]) -> str:
+    """Per rz0: how many runs ended each way, in % of its starts."""
+    lines = ["| rz0 | starts | " + " | ".join(f"{e} %" for e in (*ENDINGS, "other")) + " |",
+             "|---" * (len(ENDINGS) + 3) + "|"]
+    for rz in sorted({r["rz0"] for r in prefix}):
+        rs = [r for r in prefix if r["rz0"] == rz]
+        count = Counter(ending(r) for r in rs)
+        lines.append(f"| {rz:g} | {len(rs)} | " + " | ".join(f"{100 * count[e] / len(rs):.1f}"
+                                                         for e in (*ENDINGS, "other")) + " |")
+    return "\n".join(lines)
 
 
 def load_parts(paths) -> dict:
@@ -61,6 +88,8 @@ def main(argv=None):
               f"{r['convergence_ci_low_pct']:.1f}-{r['convergence_ci_high_pct']:.1f} | {near} of {r['near_tasks']} | "
               f"{r['path_length_m']:.2f} ({r['paper_path_length_m']}) | {r['geodesic_integral_m2']:.3f} "
               f"({r['paper_geodesic_integral_m2']}) |")
+    print()
+    print(endings_table(prefix))
 
 
 if __name__ == "__main__":

@@ -73,10 +73,15 @@ def test_table_i_is_taken_on_the_completed_prefix_of_the_parts(tmp_path, grid3, 
     # the second at each rz0 failed; of the third, only rz0 0's done: rz0 0 has 3 in its prefix
     _write(b, [_record(t, converged=False) for t in grid3[6:13]] + [_record(grid3[0])], gz=True)
     table_i_records.main([str(a), str(b), "--grid", "3", "--sample", "0"])
-    rows = [line.split(" | ") for line in capsys.readouterr().out.splitlines()[2:]]
+    table, endings = capsys.readouterr().out.split("\n\n")
+    rows = [line.split(" | ") for line in table.splitlines()[2:]]
     assert [(r[0], r[1], r[2].split()[0]) for r in rows] == [
         ("| 0", "3", "33.3"), ("| 10", "2", "50.0"), ("| 20", "2", "50.0"), ("| 30", "2", "50.0"),
         ("| 40", "2", "50.0"), ("| 50", "2", "50.0")]
+    # how they ended: converged, or the iteration limit ("still moving"); rz0 0: 1 of 3 converged
+    assert endings.splitlines()[0].startswith("| rz0 | starts | converged % | still moving % |")
+    assert endings.splitlines()[2] == "| 0 | 3 | 33.3 | 66.7 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 |"
+    assert endings.splitlines()[3] == "| 10 | 2 | 50.0 | 50.0 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 |"
 
     _write(b, [_record(grid3[0], converged=False)], gz=True)
     with pytest.raises(SystemExit, match="another outcome than in an earlier file"):
