@@ -9,7 +9,8 @@ this prints ``mivs.sweep.table_i`` on the longest prefix of that order done at e
 per row, with its Wilson interval. Several files are the parts of one sweep (run on
 different days or machines): a task in two of them must have the same outcome in both.
 --sample 0: a sweep of the whole grid. A second table gives how the runs of the prefix ended
-(``mivs.reach.failure_mode``).
+(``mivs.reach.failure_mode``). ``--against FILE...``: the records of another sweep of the same
+grid (another image size, law or code), compared task by task on the starts both ran.
 """
 
 from __future__ import annotations
@@ -50,6 +51,20 @@ def endings_table(prefix: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def compare(prefix: list[dict], other: dict) -> str:
+    """Task by task, the prefix against another sweep's records (by id) on the tasks in both."""
+    both = [(r, other[r["id"]]) for r in prefix if r["id"] in other]
+    if not both:
+        return "against: no task in both"
+    here = [(meets(a, STRICT), meets(b, STRICT)) for a, b in both]
+    same = sum(x == y for x, y in here)
+    same_end = sum(ending(a) == ending(b) for a, b in both)
+    n = len(both)
+    return (f"against: {n} tasks in both; converged (strict) in both {here.count((True, True))}, "
+            f"here only {here.count((True, False))}, there only {here.count((False, True))}: the same outcome on "
+            f"{same} ({100 * same / n:.1f} %), the same ending on {same_end} ({100 * same_end / n:.1f} %)")
+
+
 def load_parts(paths) -> dict:
     """The records of several files of one sweep, by id; stops on a bad line, an empty file, or
     a task whose outcome differs between two files."""
@@ -71,6 +86,8 @@ def main(argv=None):
     ap.add_argument("--grid", type=int, default=21)
     ap.add_argument("--sample", type=int, default=400, help="starts per rz0 of the sweep; 0: the whole grid")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--against", nargs="+", default=None, metavar="FILE",
+                    help="another sweep's records of the same grid, compared task by task")
     args = ap.parse_args(argv)
     done = load_parts(args.records)
     tasks = grid_tasks(SweepConfig(grid=args.grid, sample=args.sample or None, seed=args.seed))
@@ -90,6 +107,9 @@ def main(argv=None):
               f"({r['paper_geodesic_integral_m2']}) |")
     print()
     print(endings_table(prefix))
+    if args.against:
+        print()
+        print(compare(prefix, load_parts(args.against)))
 
 
 if __name__ == "__main__":

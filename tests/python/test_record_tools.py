@@ -83,6 +83,13 @@ def test_table_i_is_taken_on_the_completed_prefix_of_the_parts(tmp_path, grid3, 
     assert endings.splitlines()[2] == "| 0 | 3 | 33.3 | 66.7 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 |"
     assert endings.splitlines()[3] == "| 10 | 2 | 50.0 | 50.0 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 |"
 
+    other = tmp_path / "other.jsonl"  # another sweep of the grid: two of the same tasks, one ended otherwise
+    _write(other, [_record(grid3[0], converged=False), _record(grid3[1]), _record(grid3[17])])
+    table_i_records.main([str(a), str(b), "--grid", "3", "--sample", "0", "--against", str(other)])
+    assert capsys.readouterr().out.splitlines()[-1] == (
+        "against: 2 tasks in both; converged (strict) in both 1, here only 1, there only 0: the same outcome on "
+        "1 (50.0 %), the same ending on 1 (50.0 %)")
+
     _write(b, [_record(grid3[0], converged=False)], gz=True)
     with pytest.raises(SystemExit, match="another outcome than in an earlier file"):
         table_i_records.main([str(a), str(b), "--grid", "3", "--sample", "0"])
