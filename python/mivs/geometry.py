@@ -20,7 +20,12 @@ def expm_twist(v) -> np.ndarray:
 
     A camera moving with v for dt goes to ``w_T_c @ expm_twist(v * dt)``.
     """
-    v = as_vector6(v, "twist", "(vx, vy, vz, wx, wy, wz)")
+    return _expm(as_vector6(v, "twist", "(vx, vy, vz, wx, wy, wz)"))
+
+
+def _expm(v) -> np.ndarray:
+    """expm_twist without the check of v (the servo loop's, whose twists are checked finite)."""
+    v = np.asarray(v, dtype=float).reshape(6)
     w = v[3:]
     th = float(np.linalg.norm(w))
     k = _hat(w)
@@ -47,7 +52,12 @@ def rotation_angle_deg(r: np.ndarray) -> float:
 
 def pose_error(w_T_c: np.ndarray, w_T_cd: np.ndarray) -> tuple[float, float]:
     """(translation norm in m, rotation angle in deg) between current and desired pose."""
-    cd_T_c = np.linalg.inv(as_pose(w_T_cd, "w_T_cd")) @ as_pose(w_T_c, "w_T_c")
+    return _pose_error(as_pose(w_T_c, "w_T_c"), as_pose(w_T_cd, "w_T_cd"))
+
+
+def _pose_error(w_T_c: np.ndarray, w_T_cd: np.ndarray) -> tuple[float, float]:
+    """pose_error without the checks of the poses (the servo loop's, whose poses are checked finite)."""
+    cd_T_c = np.linalg.inv(w_T_cd) @ w_T_c
     return float(np.linalg.norm(cd_T_c[:3, 3])), rotation_angle_deg(cd_T_c[:3, :3])
 
 

@@ -14,8 +14,8 @@ from enum import Enum
 
 import numpy as np
 
-from ._validate import as_positive
-from .geometry import expm_twist, pose_error
+from ._validate import as_pose, as_positive
+from .geometry import _expm, _pose_error
 
 __all__ = ["Safety", "ServoResult", "Status", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]
 
@@ -227,12 +227,13 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
     if not callable(getattr(law, "velocity", None)):
         raise ValueError(f"law: expected an object with velocity(image), got {law!r}")
     dt = as_positive(dt, "dt")
-    move = move or (lambda pose, v, h: pose @ expm_twist(v * h))
+    w_T_cd = as_pose(w_T_cd, "w_T_cd")
+    move = move or (lambda pose, v, h: pose @ _expm(v * h))
     res = ServoResult()
     res.events["saturated_iterations"] = 0
 
     def record(pose):
-        et, er = pose_error(pose, w_T_cd)
+        et, er = _pose_error(pose, w_T_cd)
         res.poses.append(np.array(pose, dtype=float))
         res.errors_t.append(et)
         res.errors_r.append(er)
@@ -244,7 +245,7 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
         res.converged = stop.success(*res.final_error)
         return res
 
-    pose = np.array(w_T_c0, dtype=float)
+    pose = np.array(as_pose(w_T_c0, "w_T_c0"), dtype=float)
     if record(pose):
         return finish(Status.TOLERANCE, "pose error below tolerance")
     still = 0
@@ -286,7 +287,7 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
             return finish(Status.STOPPED, str(exc))
         if not np.isfinite(new_pose).all():
             return finish(Status.NON_FINITE, "non-finite pose")
-        step_t, step_r = pose_error(new_pose, pose)
+        step_t, step_r = _pose_error(new_pose, pose)
         pose = new_pose
         if record(pose):
             return finish(Status.TOLERANCE, "pose error below tolerance")

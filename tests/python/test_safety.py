@@ -184,3 +184,10 @@ def test_bad_loop_settings_are_refused_before_the_first_image(kw, match):
 def test_a_law_without_velocity_is_refused():
     with pytest.raises(ValueError, match="law: expected an object with velocity"):
         servo_loop(lambda pose: np.zeros((4, 4)), None, START, DESIRED)
+
+
+def test_a_bad_start_or_desired_pose_is_refused():
+    with pytest.raises(ValueError, match="w_T_c0: expected a finite 4x4 pose"):
+        servo_loop(lambda pose: np.zeros((4, 4)), ConstantLaw([0.0] * 6), np.full((4, 4), np.nan), DESIRED)
+    with pytest.raises(ValueError, match=r"w_T_cd: expected a 4x4 pose, got shape \(3, 3\)"):
+        servo_loop(lambda pose: np.zeros((4, 4)), ConstantLaw([0.0] * 6), START, np.eye(3))

@@ -83,7 +83,9 @@ class PlanarScene:
 
     def homography(self, w_T_c: np.ndarray) -> np.ndarray:
         """3x3 map from image pixels to texture pixels for the camera pose w_T_c."""
-        w_T_c = as_pose(w_T_c, "w_T_c")
+        return self._homography(as_pose(w_T_c, "w_T_c"))
+
+    def _homography(self, w_T_c: np.ndarray) -> np.ndarray:
         r, c = w_T_c[:3, :3], w_T_c[:3, 3]
         m = r @ self._cached()[0]  # pixel -> world ray direction
         # ray c + lam d meets z = 0 at (c_xy d_z - c_z d_xy) / d_z
@@ -110,7 +112,7 @@ class PlanarScene:
         # perspectiveTransform maps each pixel on its own and remap reads each pixel's
         # position alone: the same image whatever the thread count.
         w_T_c = as_pose(w_T_c, "w_T_c")
-        where = cv2.perspectiveTransform(self._cached()[2], self.homography(w_T_c))  # float32, as the points
+        where = cv2.perspectiveTransform(self._cached()[2], self._homography(w_T_c))  # float32, as the points
         img = cv2.remap(self._texture32, where, None, self.interpolation,
                         borderMode=cv2.BORDER_CONSTANT, borderValue=self.background)
         img = np.clip(img, 0.0, 255.0, out=img).astype(np.float64)  # float32 rounding can pass 255

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import expm_twist
+from ..geometry import _expm
 from ..servo import TaskStopped
 from .common import NOISE_SIGMA, SPLIT_SHADOW, WORKSPACE
 from .planar import PlanarScene
@@ -50,7 +50,7 @@ class PlanarSession:
         return img
 
     def move(self, pose, v, dt):
-        return pose @ expm_twist(v * dt)
+        return pose @ _expm(v * dt)  # the servo loop checked v dt finite
 
     def close(self):
         pass
