@@ -250,8 +250,11 @@ def _append(path: Path, record: dict) -> None:
 def _ray_run(cfg, todo, address, on_result):
     import ray
 
-    ray.init(address=address, ignore_reinit_error=True, log_to_driver=False,
-             include_dashboard=False, configure_logging=False)
+    try:
+        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False,
+                 include_dashboard=False, configure_logging=False)
+    except ConnectionError as exc:  # no cluster at the address
+        raise ValueError(f"address: {str(exc).splitlines()[0]}") from None
     remote = ray.remote(max_retries=2)(run_one)
     pending = {remote.remote(cfg, t): t for t in todo}
     while pending:

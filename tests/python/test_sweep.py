@@ -161,6 +161,17 @@ def test_ray_backend_gives_the_same_results(tmp_path):
     assert _strip(local["results"]) == _strip(remote["results"])
 
 
+def test_a_ray_cluster_that_cannot_be_reached_is_named(tmp_path, monkeypatch):
+    ray = pytest.importorskip("ray")
+
+    def init(**kw):  # what ray.init raises when no cluster answers at the address (after ~20 s)
+        raise ConnectionError(f"Failed to connect to Ray cluster at {kw['address']}")
+
+    monkeypatch.setattr(ray, "init", init)
+    with pytest.raises(ValueError, match="address: Failed to connect to Ray cluster at 10.0.0.1:6379"):
+        run_sweep(SweepConfig(grid=1, rz=(0,), max_iter=1), tmp_path, backend="ray", address="10.0.0.1:6379")
+
+
 def test_sweep_cli(tmp_path, capsys):
     rc = main(["sweep", "--grid", "2", "--rz", "0", "--max-iter", "10", "--workers", "1", "--out", str(tmp_path)])
     assert rc == 0
