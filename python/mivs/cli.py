@@ -214,13 +214,14 @@ def _compare(args) -> int:
 
 
 def main(argv=None) -> int:
-    from . import laws
+    from . import __version__, laws
 
     try:
         laws.load_plugins()  # methods from MIVS_LAWS and the mivs.laws entry points, before --method's choices
     except ValueError as exc:
         return _fail(str(exc).splitlines()[0])
     parser = _Parser(prog="mivs", description="Mutual-information visual servoing (Dame & Marchand, T-RO 2011).")
+    parser.add_argument("--version", action="version", version=f"mivs {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     demo = sub.add_parser("demo", help="the paper's nominal positioning task with MI, in MuJoCo")
     add_task_arguments(demo, demo=True)

@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import mivs
 import pytest
 from mivs.cli import main
 
@@ -91,6 +92,12 @@ def test_mivs_alone_lists_the_commands(capsys):
     out = capsys.readouterr().out
     for command in ("demo", "servo", "compare", "sweep", "navigate", "figures", "info"):
         assert command in out
+
+
+def test_version_prints_the_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out == f"mivs {mivs.__version__}\n"
 
 
 def test_info_names_the_version_and_the_kernel_path(capsys):
