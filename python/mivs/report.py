@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .plots import plot_comparison_summary, plot_convergence_domain, plot_history
-from .table import load_results
+from .table import load_results, rz_tag
 from .tasks import TaskConfig, TaskOutcome, run_task
 
 __all__ = ["comparison_table", "error_image", "figures_from", "history", "run_to", "write_comparison", "write_run",
@@ -151,7 +151,7 @@ def figures_from(sources, out_dir) -> list:
             results = list(good.values())
 
             def fig9(results=results, tag=tag):
-                return [plot_convergence_domain(results, Path(out_dir) / f"fig9_{tag}_rz{rz + 0.0:g}.png", rz0=rz)
+                return [plot_convergence_domain(results, Path(out_dir) / f"fig9_{tag}_rz{rz_tag(rz)}.png", rz0=rz)
                         for rz in sorted({r["rz0"] for r in results})]
 
             made.extend(_figure_of(d / "results.jsonl", fig9))

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import laws
-from ._validate import as_seed
+from ._validate import as_positive, as_seed
 from .protocol import desired_pose, look_at_start, view_centre
 from .table import (  # noqa: F401 - the sweep's records and tables, published here first
     LOOSE,
@@ -32,6 +32,7 @@ from .table import (  # noqa: F401 - the sweep's records and tables, published h
     format_table,
     load_results,
     meets,
+    rz_tag,
     table_i,
     wilson,
     write_tables,
@@ -87,9 +88,7 @@ class SweepConfig:
         if len({rz_tag(a) for a in angles}) != len(angles):
             raise ValueError(f"rz: expected distinct angles, got {self.rz}")
         for name in ("extent_xy", "extent_z"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name}: expected a finite half-width > 0 m, got {value}")
+            as_positive(getattr(self, name), name)
         as_seed(self.seed)
         if isinstance(self.grid, bool) or int(self.grid) != self.grid or not 1 <= self.grid <= 101:
             raise ValueError(f"grid: expected 1 to 101 points per axis, got {self.grid}")
@@ -150,12 +149,6 @@ def completed_prefix(results_by_id: dict, tasks: list[dict], seed: int) -> list[
                 break
             out.append(results_by_id[t["id"]])
     return out
-
-
-def rz_tag(rz: float) -> str:
-    """rz0 as task ids spell it: "10" for 10 deg, "12.5" for 12.5 (one tag per angle)."""
-    rz = float(rz) + 0.0  # -0.0 is 0
-    return str(int(rz)) if rz.is_integer() else repr(rz)
 
 
 def grid_tasks(cfg: SweepConfig) -> list[dict]:

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["LOOSE", "NEAR_RADIUS", "PAPER_TABLE_I", "STRICT", "convergence_hull", "format_table", "load_results",
-           "meets", "table_i", "wilson", "write_tables"]
+           "meets", "rz_tag", "table_i", "wilson", "write_tables"]
 
 #: [DM11, Table I]: rz0 (deg) -> (convergence %, mean path length m, mean integral m^2).
 PAPER_TABLE_I = {0: (26.7, 1.06, 0.11), 10: (27.6, 1.08, 0.12), 20: (25.2, 1.11, 0.12),
@@ -67,6 +67,12 @@ def convergence_hull(points):
     except ImportError:
         return None
     return ConvexHull(pts)
+
+
+def rz_tag(rz: float) -> str:
+    """rz0 as task ids spell it: "10" for 10 deg, "12.5" for 12.5 (one tag per angle)."""
+    rz = float(rz) + 0.0  # -0.0 is 0
+    return str(int(rz)) if rz.is_integer() else repr(rz)
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:

@@ -35,7 +35,7 @@ def test_grid_follows_the_paper_protocol():
 @pytest.mark.parametrize(("setting", "message"), [
     (dict(rz=(10.5, 10.7)), None), (dict(rz=(0, -0.0)), "rz: expected distinct angles"),
     (dict(rz=(float("nan"),)), r"rz: expected angles in \[-180, 180\]"), (dict(rz=(200,)), "rz: expected angles"),
-    (dict(extent_xy=-1.0), "extent_xy: expected a finite half-width"), (dict(extent_z=float("inf")), "extent_z"),
+    (dict(extent_xy=-1.0), "extent_xy: expected a finite value > 0"), (dict(extent_z=float("inf")), "extent_z"),
     (dict(seed=-1, sample=3), "seed: expected an integer >= 0")])
 def test_a_bad_grid_setting_is_named_and_every_task_has_its_own_id(setting, message):
     cfg = SweepConfig(grid=2, **setting)
