@@ -97,6 +97,18 @@ def as_pose(t, name: str) -> np.ndarray:
     return out
 
 
+def as_image_size(size) -> tuple[int, int]:
+    """``size`` as (width, height) in pixels, both integers >= 1."""
+    try:
+        w, h = size
+        ok = all(float(x).is_integer() and x >= 1 for x in (w, h))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"size: expected (width, height) in pixels, integers >= 1, got {size!r}")
+    return int(w), int(h)
+
+
 def as_positive(value, name: str) -> float:
     try:
         out = float(value)

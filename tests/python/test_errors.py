@@ -221,9 +221,19 @@ def test_the_planar_scene_names_a_bad_size_or_pose():
     texture = np.tile(np.arange(64.0), (48, 1))
     with pytest.raises(ValueError, match=r"size: expected \(width, height\) in pixels, integers >= 1, got \(0, 24\)"):
         PlanarScene(texture, 1.0, cam, size=(0, 24))
+    with pytest.raises(ValueError, match=r"size: expected \(width, height\) .* got \(32.5, 24\)"):
+        PlanarScene(texture, 1.0, cam, size=(32.5, 24))
     scene = PlanarScene(texture, 1.0, cam, size=(32, 24))
     for call in (scene.render, scene.depth, scene.homography):
         with pytest.raises(ValueError, match="w_T_c: expected a finite 4x4 pose"):
             call(np.full((4, 4), np.nan))
     with pytest.raises(ValueError, match=r"w_T_c: expected a 4x4 pose, got shape \(3, 3\)"):
         scene.render(np.eye(3))
+
+
+@pytest.mark.parametrize("size", [(160.5, 120), (0, 120), "160x120"])
+def test_a_task_names_a_bad_image_size(size):
+    from mivs.tasks import TaskConfig
+
+    with pytest.raises(ValueError, match=r"size: expected \(width, height\) in pixels, integers >= 1"):
+        TaskConfig(size=size).validate()

@@ -37,6 +37,12 @@ def test_a_bad_seed_is_named_before_the_scene_is_built(texture):
         GantryScene(texture, 2.4, seed=-1)
 
 
+@pytest.mark.parametrize("size", [(0, 240), (320.5, 240), (320,), "320x240"])
+def test_a_bad_image_size_is_named_before_the_scene_is_built(texture, size):
+    with pytest.raises(ValueError, match=r"size: expected \(width, height\) in pixels, integers >= 1"):
+        GantryScene(texture, 2.4, size=size)
+
+
 def test_the_gantry_names_a_bad_pose_or_twist(gantry):
     before = gantry.joints().copy()
     with pytest.raises(ValueError, match=r"w_T_c: expected a 4x4 pose, got shape \(3, 3\)"):

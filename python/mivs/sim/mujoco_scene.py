@@ -22,7 +22,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # read once, when mujoco is imported
 
 import numpy as np  # noqa: E402
 
-from .._validate import as_choice, as_image, as_pose, as_positive, as_seed, as_vector6  # noqa: E402
+from .._validate import as_choice, as_image, as_image_size, as_pose, as_positive, as_seed, as_vector6  # noqa: E402
 from ..camera import CameraIntrinsics  # noqa: E402
 from .common import NOISE_SIGMA, PERTURBATIONS, SCENES  # noqa: E402
 from .mjcf import _LAMP_HEIGHT, _lamp_position, _png, _scene_xml, drape_heights  # noqa: E402
@@ -84,7 +84,7 @@ class GantryScene:
         self.scene = as_choice(scene, "scene", SCENES)
         self.perturb = as_choice(perturb, "perturb", PERTURBATIONS)
         seed = as_seed(seed)
-        self.size = (int(size[0]), int(size[1]))
+        self.size = as_image_size(size)
         self.camera = CameraIntrinsics.from_fovy(fovy, *self.size)
         xml = _scene_xml(self.width_m, self.height_m, float(fovy), self.size, self.scene, self.perturb,
                          None if background == "black" else grey)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .._validate import as_image, as_pose, as_positive
+from .._validate import as_image, as_image_size, as_pose, as_positive
 from ..camera import CameraIntrinsics
 
 __all__ = ["PlanarScene", "background_level", "fronto_parallel_pose"]
@@ -63,7 +63,7 @@ class PlanarScene:
         self.background = background_level(background, self.texture)
         self.width_m = as_positive(width_m, "width_m")
         self.camera = camera
-        self.size = image_size(size)
+        self.size = as_image_size(size)
         self.interpolation = interpolation
         ht, wt = self.texture.shape
         self.height_m = self.width_m * ht / wt
@@ -152,18 +152,6 @@ class PlanarScene:
             self._points = np.dstack(self._pixels).astype(np.float32)
             self._cache_key = key
         return self._k_inv, self._pixels, self._points
-
-
-def image_size(size) -> tuple[int, int]:
-    """``size`` as (width, height) in pixels, both integers >= 1."""
-    try:
-        w, h = size
-        ok = all(float(x).is_integer() and x >= 1 for x in (w, h))
-    except (TypeError, ValueError):
-        ok = False
-    if not ok:
-        raise ValueError(f"size: expected (width, height) in pixels, integers >= 1, got {size!r}")
-    return int(w), int(h)
 
 
 def background_level(background, texture: np.ndarray) -> float:
