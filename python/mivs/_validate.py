@@ -66,6 +66,13 @@ def as_bins(bins) -> int:
     return int(bins)
 
 
+def as_count(value, name: str) -> int:
+    """An integer >= 1 (a number of iterations, calls, ...)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+        raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+    return int(value)
+
+
 def as_seed(seed, name: str = "seed") -> int:
     """A seed of numpy's default_rng: an integer >= 0."""
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:

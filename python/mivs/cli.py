@@ -149,7 +149,7 @@ def _navigate(args) -> int:
     from .plots import plot_navigation
 
     cfg = NavigationConfig(learn_texture=args.learn_texture, texture=args.texture, path=args.path,
-                           method=args.method, renderer=args.renderer)
+                           method=args.method, renderer=args.renderer).validate()
     out_dir = _out_dir(args.out)
     n = len(path_positions(cfg))
     sys.stderr.write(f"mivs: learning {n} reference images over {args.learn_texture}, replaying over "

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import as_image, as_positive
+from ._validate import as_count, as_image, as_positive
 from .camera import CameraIntrinsics
 from .information import PREFILTER_SIGMA, _intensity_map
 from .mi import MIServo, collapse_reason
@@ -135,10 +135,10 @@ class CoarseToFineServo:
         if len(sigmas) == 0:
             raise ValueError("sigmas: expected at least one prefilter width")
         self.switch_ratio = _as_fraction(switch_ratio, "switch_ratio")
-        self.peak_window = None if peak_window is None else _as_count(peak_window, "peak_window")
+        self.peak_window = None if peak_window is None else as_count(peak_window, "peak_window")
         self.peak_floor = _as_fraction(peak_floor, "peak_floor")
         self.settle_fraction = None if settle_fraction is None else _as_fraction(settle_fraction, "settle_fraction")
-        self.settle_patience = _as_count(settle_patience, "settle_patience")
+        self.settle_patience = as_count(settle_patience, "settle_patience")
         self.settle_ratio = _as_fraction(settle_ratio, "settle_ratio")
         mapping = _intensity_map(intensity_range, ref)
         fixed_range = None if mapping is None else (mapping[0], mapping[0] + 255.0 / mapping[1])
@@ -246,12 +246,6 @@ def _as_fraction(value, name: str) -> float:
     if x > 1.0:
         raise ValueError(f"{name}: expected a value in (0, 1], got {value}")
     return x
-
-
-def _as_count(value, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name}: expected a positive integer, got {value!r}")
-    return int(value)
 
 
 class AdaptiveGainServo:

@@ -11,12 +11,12 @@ pose), converging on the last one.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ._validate import as_choice, as_positive
+from ._validate import as_bins, as_choice, as_count, as_positive
 from .camera import CameraIntrinsics
 from .geometry import pose_error
 from .global_mi import GlobalMIServo
@@ -25,12 +25,13 @@ from .photometric import PhotometricServo
 from .servo import Status, StopRule, servo_loop
 from .sim.planar import fronto_parallel_pose
 from .sim.session import task_scene
-from .tasks import TaskConfig
+from .tasks import TaskConfig, _texture_array
 
 __all__ = ["NavigationConfig", "learn_path", "path_positions", "run_navigation"]
 
 PATHS = ("line", "square", "circle")
 NAVIGATION_METHODS = ("mi", "ssd", "mi-global")
+RENDERERS = ("planar", "mujoco")
 
 
 @dataclass
@@ -57,7 +58,21 @@ class NavigationConfig:
     patience: int = 5
     tol_t: float = 0.05  # a navigation converged if its last pose is within this of the last reference
     tol_r: float = 2.0
-    extra: dict = field(default_factory=dict)
+
+    def validate(self) -> NavigationConfig:
+        """Raises ValueError naming the first bad setting (run_navigation calls it)."""
+        as_choice(self.method, "method", NAVIGATION_METHODS)
+        as_choice(self.renderer, "renderer", RENDERERS)
+        for name in ("learn_texture", "texture"):
+            _texture_array(getattr(self, name), name)
+        for name in ("width_m", "height", "spacing", "gain", "dt", "tol_t", "tol_r"):
+            as_positive(getattr(self, name), name)
+        for name in ("max_iter_per_reference", "max_iter_last", "patience"):
+            as_count(getattr(self, name), name)
+        as_bins(self.bins)
+        StopRule(rest_t=self.rest_t, rest_r=self.rest_r)  # finite and >= 0
+        path_positions(self)
+        return self
 
 
 def path_positions(cfg: NavigationConfig) -> np.ndarray:
@@ -93,16 +108,16 @@ def _resample(pts: np.ndarray, spacing: float) -> np.ndarray:
     return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], 1)
 
 
-def _scene(cfg: NavigationConfig, texture, camera: CameraIntrinsics):
-    """A task scene (planar or MuJoCo, no perturbation) over one of the two textures."""
-    task = TaskConfig(texture=texture, renderer=cfg.renderer, width_m=cfg.width_m)
+def _scene(cfg: NavigationConfig, name: str, camera: CameraIntrinsics):
+    """A task scene (planar or MuJoCo, no perturbation) over cfg.learn_texture or cfg.texture."""
+    task = TaskConfig(texture=_texture_array(getattr(cfg, name), name), renderer=cfg.renderer, width_m=cfg.width_m)
     return task_scene(task, task.texture_image(), camera)
 
 
 def learn_path(cfg: NavigationConfig, camera: CameraIntrinsics):
     """Reference images over the learning texture: (poses, images)."""
     positions = path_positions(cfg)
-    scene = _scene(cfg, cfg.learn_texture, camera)
+    scene = _scene(cfg, "learn_texture", camera)
     try:
         half = np.array([scene.scene.width_m, scene.scene.height_m]) / 2.0
         off = np.flatnonzero((np.abs(positions) > half + 1e-9).any(axis=1))  # a path along the edge is on it
@@ -120,11 +135,10 @@ def learn_path(cfg: NavigationConfig, camera: CameraIntrinsics):
 def run_navigation(cfg: NavigationConfig, progress=None) -> dict:
     """Learns the path on one texture and replays it on the other; a JSON-ready summary
     with ``"trajectory"`` (camera centres) and per-reference records."""
-    as_choice(cfg.method, "method", NAVIGATION_METHODS)
-    as_choice(cfg.renderer, "renderer", ("planar", "mujoco"))
+    cfg.validate()
     camera = CameraIntrinsics.from_fovy(60.0, 320, 240)
     poses, refs = learn_path(cfg, camera)
-    scene = _scene(cfg, cfg.texture, camera)
+    scene = _scene(cfg, "texture", camera)
     records, trajectory, overlays = [], [], []
     try:
         pose = scene.start(poses[0])

@@ -28,6 +28,25 @@ def test_paths_are_resampled_at_the_spacing(tmp_path):
         learn_path(NavigationConfig(path=str(f)), mivs.CameraIntrinsics.from_fovy(60.0, 320, 240))
 
 
+@pytest.mark.parametrize(("setting", "match"), [
+    (dict(method="bogus"), "method: expected one of 'mi', 'ssd', 'mi-global'"),
+    (dict(renderer="gl"), "renderer: expected one of 'planar', 'mujoco'"),
+    (dict(learn_texture="nope"), "learn_texture: no such file: nope"),
+    (dict(texture="/no/such.png"), "texture: no such file"),
+    (dict(tol_t=-1.0), "tol_t: expected a finite value > 0"),
+    (dict(tol_r=0.0), "tol_r: expected a finite value > 0"),
+    (dict(patience=0), "patience: expected a positive integer, got 0"),
+    (dict(max_iter_per_reference=0), "max_iter_per_reference: expected a positive integer"),
+    (dict(max_iter_last=2.5), "max_iter_last: expected a positive integer"),
+    (dict(rest_t=-1e-5), "rest_t: expected a finite value >= 0"),
+    (dict(bins=2), "bins: expected an integer in"),
+    (dict(spacing=0.0), "spacing: expected a finite value > 0"),
+])
+def test_a_bad_navigation_setting_is_named_before_anything_runs(setting, match):
+    with pytest.raises(ValueError, match=match):
+        run_navigation(NavigationConfig(**setting))
+
+
 def test_mi_replays_the_map_path_over_the_satellite_image_and_ssd_does_not():
     mi = run_navigation(NavigationConfig(path="line", method="mi"))
     ssd = run_navigation(NavigationConfig(path="line", method="ssd"))
@@ -45,6 +64,10 @@ def test_navigate_cli_writes_its_outputs(tmp_path, capsys):
     assert all({"error_at_switch_t_m", "error_at_switch_r_deg"} <= set(r) for r in result["per_reference"])
     assert (tmp_path / "navigation.png").stat().st_size > 0
     assert main(["navigate", "--path", "/no/such/path.txt", "--out", str(tmp_path)]) == 2
+    capsys.readouterr()
+    assert main(["navigate", "--learn-texture", "nope", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err  # one line, and no "learning ..." progress before it
+    assert err.startswith("mivs: error: learn_texture: no such file: nope") and err.count("\n") == 1
 
 
 @pytest.mark.sim
