@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from . import _core
-from ._validate import as_bins, as_camera, as_image, as_positive
+from ._validate import as_bins, as_camera, as_count, as_image, as_positive
 from .camera import CameraIntrinsics
 from .coarse_to_fine import CoarseToFineServo, coarse_to_fine_sigmas
 from .geometry import expm_twist, rotation_angle_deg
@@ -87,7 +87,10 @@ class GlobalMIServo:
         self.depth = as_positive(depth, "depth")
         self.gain = as_positive(gain, "gain")
         self.bins = as_bins(bins)
-        self.search = search or GlobalSearch()
+        self.search = GlobalSearch() if search is None else search
+        if not isinstance(self.search, GlobalSearch):
+            raise ValueError(f"search: expected a GlobalSearch, got {search!r}")
+        track_width = as_count(track_width, "track_width")
         self.switch_t = as_positive(switch_t, "switch_t")
         self.switch_r = as_positive(switch_r, "switch_r")
         self.dt = as_positive(dt, "dt")

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ._validate import as_bins, as_positive
+from ._validate import as_bins, as_count, as_positive
 from .camera import CameraIntrinsics
 from .geometry import expm_twist
 
@@ -148,7 +148,15 @@ class GlobalSearch:
         as_bins(self.bins)
         for name in ("max_tilt", "tilt_step", "roll_step", "shift_step", "shift_extent", "view_extent"):
             as_positive(getattr(self, name), name)
-        if not self.distances or any(not (np.isfinite(d) and d > 0) for d in self.distances):
+        for name in ("view_points", "coarse_width"):
+            as_count(getattr(self, name), name)
+        if not 0.0 <= self.min_overlap <= 1.0:  # also refuses NaN
+            raise ValueError(f"min_overlap: expected a fraction in [0, 1], got {self.min_overlap}")
+        try:
+            distances = np.asarray(self.distances, dtype=float)
+        except (TypeError, ValueError):
+            distances = np.zeros(0)
+        if distances.ndim != 1 or not distances.size or not (np.isfinite(distances) & (distances > 0)).all():
             raise ValueError(f"distances: expected positive factors of the depth, got {self.distances}")
         k = tuple(self.keeps) if isinstance(self.keeps, (tuple, list)) else ()
         if (len(k) != 4 or any(not isinstance(n, (int, np.integer)) or n < 1 for n in k)
@@ -161,7 +169,7 @@ class GlobalSearch:
         ``shift_extent`` x the half-footprint), both over every distance and roll."""
         log_d = np.log(np.asarray(self.distances) * depth)
         rolls = np.radians(np.arange(-180.0, 180.0, self.roll_step))
-        n = max(int(self.view_points), 1)
+        n = int(self.view_points)
         span = np.linspace(-1.0, 1.0, n) if n > 1 else np.zeros(1)
         step = math.radians(self.tilt_step)
         k = int(math.floor(self.max_tilt / self.tilt_step + 1e-9))

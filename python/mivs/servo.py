@@ -72,6 +72,14 @@ class Safety:
             value = getattr(self, name)
             if not value > 0:
                 raise ValueError(f"{name}: expected a value > 0, got {value}")
+        if self.workspace is not None:
+            try:
+                box = np.asarray(self.workspace, dtype=float)
+            except (TypeError, ValueError):
+                box = np.zeros(0)
+            if box.shape != (3, 2) or np.isnan(box).any() or not (box[:, 0] < box[:, 1]).all():
+                raise ValueError("workspace: expected ((xmin, xmax), (ymin, ymax), (zmin, zmax)) with each min < max "
+                                 f"(m, world frame; inf allowed), got {self.workspace!r}")
 
     def saturate(self, v: np.ndarray) -> tuple[np.ndarray, bool]:
         """(v scaled to the limits, whether it was scaled)."""

@@ -245,7 +245,20 @@ def test_the_reference_texture_renders_the_desired_image():
 @pytest.mark.parametrize(("options", "match"), [({"objective": "ssd"}, "objective"), ({"bins": 2}, "bins"),
                                                 ({"roll_step": 0.0}, "roll_step"), ({"distances": ()}, "distances"),
                                                 ({"keeps": (8, 16, 4, 2)}, "keeps"), ({"keeps": (8, 4)}, "keeps"),
-                                                ({"keeps": (8, 4, 2, 0)}, "keeps"), ({"keeps": 256}, "keeps")])
+                                                ({"keeps": (8, 4, 2, 0)}, "keeps"), ({"keeps": 256}, "keeps"),
+                                                ({"distances": (1.0, "a")}, "distances"),
+                                                ({"coarse_width": 0}, "coarse_width: expected a positive integer"),
+                                                ({"view_points": 2.5}, "view_points: expected a positive integer"),
+                                                ({"min_overlap": 1.5}, "min_overlap: expected a fraction in"),
+                                                ({"min_overlap": float("nan")}, "min_overlap")])
 def test_bad_search_options_are_refused(options, match):
     with pytest.raises(ValueError, match=match):
         GlobalSearch(**options)
+
+
+@pytest.mark.parametrize(("options", "match"), [({"track_width": 0}, "track_width: expected a positive integer"),
+                                                ({"search": {"bins": 16}}, "search: expected a GlobalSearch")])
+def test_bad_law_options_are_refused(pair, options, match):
+    _, reference = pair
+    with pytest.raises(ValueError, match=match):
+        GlobalMIServo(reference, CameraIntrinsics.from_fovy(60.0, *reference.shape[::-1]), **options)

@@ -174,6 +174,14 @@ def test_bad_stop_rules_are_refused(kw, match):  # patience 0 ended every run "a
         StopRule(**kw)
 
 
+@pytest.mark.parametrize("workspace", [((1, 0), (0, 1), (0, 1)), ((0, 1), (0, 1)), "abc",
+                                       ((0, 1), (0, 1), (0, float("nan")))])
+def test_a_bad_workspace_is_refused(workspace):  # an inverted box stopped every run; two ranges left z unchecked
+    with pytest.raises(ValueError, match=r"workspace: expected \(\(xmin, xmax\), \(ymin, ymax\), \(zmin, zmax\)\)"):
+        Safety(workspace=workspace)
+    assert Safety(workspace=((-np.inf, np.inf), (-1, 1), (0.1, 2))).inside([5.0, 0.0, 1.0])
+
+
 @pytest.mark.parametrize(("kw", "match"), [({"dt": 0.0}, "dt: expected a finite value > 0"),
                                            ({"dt": float("nan")}, "dt: expected a finite value > 0"),
                                            ({"stop": "fast"}, "stop: expected a StopRule"),
