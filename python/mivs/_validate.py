@@ -73,6 +73,13 @@ def as_count(value, name: str) -> int:
     return int(value)
 
 
+def as_flag(value, name: str) -> bool:
+    """A bool (or numpy bool, or the integers 0 and 1); a string such as 'no' is refused, not read as True."""
+    if isinstance(value, (bool, np.bool_)) or (isinstance(value, numbers.Integral) and value in (0, 1)):
+        return bool(value)
+    raise ValueError(f"{name}: expected True or False, got {value!r}")
+
+
 def as_seed(seed, name: str = "seed") -> int:
     """A seed of numpy's default_rng: an integer >= 0."""
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:

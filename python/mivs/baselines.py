@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ._validate import as_camera, as_image, as_positive, same_shape
+from ._validate import as_camera, as_flag, as_image, as_positive, same_shape
 from .camera import CameraIntrinsics
 from .mi import MIServo
 from .servo import TaskStopped
@@ -188,7 +188,7 @@ class HybridServo:
             raise ValueError(f"mi: options {sorted(mi_options)} are for the default MI stage, not for a given law")
         self.mi = mi if mi is not None else MIServo(reference, camera, depth=depth, gain=gain, **mi_options)
         self.switch_px = as_positive(switch_px, "switch_px")
-        self.fallback = bool(fallback)
+        self.fallback = as_flag(fallback, "fallback")
         self.name = "mi-hybrid" if self.fallback else "hybrid"
         self.iteration = 0
         self.switch_iteration = None

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import as_count, as_image, as_positive
+from ._validate import as_count, as_flag, as_image, as_positive
 from .camera import CameraIntrinsics
 from .information import PREFILTER_SIGMA, _intensity_map
 from .mi import MIServo, collapse_reason
@@ -134,6 +134,10 @@ class CoarseToFineServo:
         sigmas = tuple(as_positive(s, "sigmas") for s in sigmas)
         if len(sigmas) == 0:
             raise ValueError("sigmas: expected at least one prefilter width")
+        if any(a <= b for a, b in zip(sigmas, sigmas[1:])):
+            raise ValueError(f"sigmas: expected prefilter widths widest first, each narrower, got {sigmas}")
+        as_flag(debias, "debias")
+        as_flag(debias_coarse, "debias_coarse")
         self.switch_ratio = _as_fraction(switch_ratio, "switch_ratio")
         self.peak_window = None if peak_window is None else as_count(peak_window, "peak_window")
         self.peak_floor = _as_fraction(peak_floor, "peak_floor")

@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 
 from . import _core
-from ._validate import as_bins, as_choice, as_image, as_mask, same_shape
+from ._validate import as_bins, as_choice, as_flag, as_image, as_mask, same_shape
 
 __all__ = ["PREFILTER_SIGMA", "PREFILTER_SIZE", "mutual_information", "mutual_information_256", "prefilter",
            "prefilter_size"]
@@ -77,7 +77,7 @@ def mutual_information(image, reference, bins=8, prefilter=True, mask=None) -> f
     same_shape(img, ref)
     n_bins = as_bins(bins)
     m = as_mask(mask, img.shape)
-    if prefilter:
+    if as_flag(prefilter, "prefilter"):
         img, ref = _prefilter(img), _prefilter(ref)
     kernel = _core.MIKernel(ref, m, px=1.0, py=1.0, u0=0.0, v0=0.0, depth=1.0, bins=n_bins, border=0)
     return kernel.value(img)

@@ -12,7 +12,7 @@ import threading
 import numpy as np
 
 from . import _core
-from ._validate import as_bins, as_camera, as_choice, as_depth, as_image, as_mask, as_positive, same_shape
+from ._validate import as_bins, as_camera, as_choice, as_depth, as_flag, as_image, as_mask, as_positive, same_shape
 from .camera import CameraIntrinsics
 from .information import (  # noqa: F401 - the functions of MI, where they were first published
     PREFILTER_SIGMA,
@@ -144,7 +144,7 @@ class MIServo:
         intensity_range=None,
     ) -> None:
         ref = as_image(reference, "reference")
-        self.debias = bool(debias)
+        self.debias = as_flag(debias, "debias")
         self.damping = _as_damping(damping)
         self._map = _intensity_map(intensity_range, ref)
         self._mapped: np.ndarray | None = None  # the mapped image before the prefilter (a buffer)
@@ -153,7 +153,7 @@ class MIServo:
         self.depth_map = _as_depth_map(depth, ref.shape)
         self.depth = float(np.median(self.depth_map)) if self.depth_map is not None else as_depth(depth)
         self.bins = as_bins(bins)
-        self.prefilter = bool(prefilter)
+        self.prefilter = as_flag(prefilter, "prefilter")
         self.hessian_law = as_choice(hessian, "hessian", self.HESSIANS)
         self.gain = as_positive(gain, "gain")
         self.shape = ref.shape

@@ -14,7 +14,7 @@ from enum import Enum
 
 import numpy as np
 
-from ._validate import as_count, as_pose, as_positive
+from ._validate import as_count, as_flag, as_pose, as_positive
 from .geometry import _expm, _pose_error
 
 __all__ = ["Safety", "ServoResult", "Status", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]
@@ -126,6 +126,7 @@ class StopRule:
         if isinstance(self.max_iter, bool) or int(self.max_iter) != self.max_iter or self.max_iter < 1:
             raise ValueError(f"max_iter: expected a positive integer, got {self.max_iter!r}")
         as_count(self.patience, "patience")
+        as_flag(self.stop_on_success, "stop_on_success")
         if int(self.stall_window) < 0:
             raise ValueError(f"stall_window: expected >= 0 iterations, got {self.stall_window}")
         if not 0.0 <= self.stall_progress < 1.0:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import laws
-from ._validate import as_positive, as_seed
+from ._validate import as_flag, as_positive, as_seed
 from .protocol import desired_pose, look_at_start, view_centre
 from .table import (  # noqa: F401 - the sweep's records and tables, published here first
     LOOSE,
@@ -90,6 +90,9 @@ class SweepConfig:
         for name in ("extent_xy", "extent_z"):
             as_positive(getattr(self, name), name)
         as_seed(self.seed)
+        as_flag(self.as_printed, "as_printed")
+        if self.debias is not None:
+            as_flag(self.debias, "debias")
         if isinstance(self.grid, bool) or int(self.grid) != self.grid or not 1 <= self.grid <= 101:
             raise ValueError(f"grid: expected 1 to 101 points per axis, got {self.grid}")
         if self.max_iter is not None and not (isinstance(self.max_iter, int) and self.max_iter >= 1):

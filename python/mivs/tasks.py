@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import laws
-from ._validate import as_bins, as_choice, as_image_size, as_positive, as_seed
+from ._validate import as_bins, as_choice, as_flag, as_image_size, as_positive, as_seed
 from .camera import CameraIntrinsics
 from .geometry import pose_error, pose_from_offset
 from .protocol import PAPER_TASKS, desired_pose, parse_start
@@ -104,6 +104,9 @@ class TaskConfig:
         as_bins(self.bins)
         as_seed(self.seed)
         as_image_size(self.size)
+        as_flag(self.as_printed, "as_printed")
+        if self.debias is not None:
+            as_flag(self.debias, "debias")
         if not (np.isfinite(self.tilt) and abs(self.tilt) <= 60.0):
             raise ValueError(f"tilt: expected an angle within [-60, 60] deg, got {self.tilt}")
         return self

@@ -237,3 +237,49 @@ def test_a_task_names_a_bad_image_size(size):
 
     with pytest.raises(ValueError, match=r"size: expected \(width, height\) in pixels, integers >= 1"):
         TaskConfig(size=size).validate()
+
+
+@pytest.mark.parametrize("flag", ["no", "False", 2, None, 0.5])
+def test_a_flag_that_is_not_true_or_false_is_refused(images, cam, flag):  # 'no' was read as True
+    image, reference = images
+    calls = [
+        (lambda: mivs.mutual_information(image, reference, prefilter=flag), "prefilter"),
+        (lambda: mivs.MIServo(reference, cam, prefilter=flag), "prefilter"),
+        (lambda: mivs.MIServo(reference, cam, debias=flag), "debias"),
+        (lambda: mivs.CoarseToFineServo(reference, cam, debias_coarse=flag), "debias_coarse"),
+        (lambda: mivs.PhotometricServo(reference, cam, prefilter=flag), "prefilter"),
+        (lambda: mivs.servo.StopRule(stop_on_success=flag), "stop_on_success"),
+    ]
+    for call, name in calls:
+        with pytest.raises(ValueError, match=f"{name}: expected True or False, got {flag!r}"):
+            call()
+    assert mivs.MIServo(reference, cam, prefilter=np.bool_(False), debias=1).prefilter is False
+
+
+def test_a_task_or_sweep_names_a_flag_that_is_not_true_or_false():
+    from mivs.sweep import SweepConfig
+    from mivs.tasks import TaskConfig
+
+    for config in (TaskConfig, SweepConfig):
+        with pytest.raises(ValueError, match="as_printed: expected True or False, got 'yes'"):
+            config(as_printed="yes").validate()
+        with pytest.raises(ValueError, match="debias: expected True or False, got 'off'"):
+            config(debias="off").validate()
+
+
+def test_coarse_to_fine_prefilter_widths_go_widest_first(images, cam):
+    _, reference = images
+    for sigmas in [(1.0, 4.0), (2.0, 2.0, 1.0)]:
+        with pytest.raises(ValueError, match="sigmas: expected prefilter widths widest first"):
+            mivs.CoarseToFineServo(reference, cam, sigmas=sigmas)
+
+
+@pytest.mark.parametrize(("options", "match"), [({"mu_switch": float("nan")}, "mu_switch: expected an integer >= 0"),
+                                                ({"mu_switch": "90"}, "mu_switch: expected an integer >= 0"),
+                                                ({"border": "2"}, "border: expected an integer >= 1"),
+                                                ({"border": 1.5}, "border: expected an integer >= 1")])
+def test_photometric_counts_are_named(images, cam, options, match):
+    _, reference = images
+    with pytest.raises(ValueError, match=match):
+        mivs.PhotometricServo(reference, cam, **options)
+    assert mivs.PhotometricServo(reference, cam, mu_switch=90.0, border=2.0).border == 2
