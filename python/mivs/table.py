@@ -11,6 +11,8 @@ import csv
 import gzip
 import json
 import math
+import numbers
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -77,8 +79,8 @@ def rz_tag(rz: float) -> str:
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     """95 % Wilson interval of a binomial proportion k / n, in %."""
-    if not 0 <= k <= n:
-        raise ValueError(f"wilson: expected 0 <= k <= n, got k = {k}, n = {n}")
+    if not (isinstance(k, numbers.Integral) and isinstance(n, numbers.Integral) and 0 <= k <= n):
+        raise ValueError(f"wilson: expected integers 0 <= k <= n, got k = {k}, n = {n}")
     if n == 0:
         return math.nan, math.nan
     p, d = k / n, 1.0 + z * z / n
@@ -94,7 +96,12 @@ NEAR_RADIUS = 1.0
 def table_i(results) -> list[dict]:
     """Per rz0: convergence ratios (strict with its 95 % interval, loose, 10 % of the
     initial error, strict within NEAR_RADIUS of the goal), mean path length and geodesic
-    integral and mean final error over the (strictly) converged runs, convex hull."""
+    integral and mean final error over the (strictly) converged runs, convex hull.
+    ``results``: sweep records (dicts with ``rz0``; one without a final error did not converge)."""
+    results = list(results)
+    for i, r in enumerate(results):
+        if not isinstance(r, Mapping) or not isinstance(r.get("rz0"), numbers.Real):
+            raise ValueError(f"results: record {i} is not a sweep record (a dict with a numeric 'rz0'): {r!r:.80}")
     rows = []
     for rz in sorted({r["rz0"] for r in results}):
         rs = [r for r in results if r["rz0"] == rz]

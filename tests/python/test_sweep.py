@@ -49,8 +49,17 @@ def test_a_bad_grid_setting_is_named_and_every_task_has_its_own_id(setting, mess
 
 def test_the_wilson_interval_refuses_more_successes_than_trials():
     assert all(np.isnan(table.wilson(0, 0)))  # no trials
-    with pytest.raises(ValueError, match="wilson: expected 0 <= k <= n, got k = 3, n = 2"):
+    with pytest.raises(ValueError, match="wilson: expected integers 0 <= k <= n, got k = 3, n = 2"):
         table.wilson(3, 2)
+    with pytest.raises(ValueError, match="wilson: expected integers 0 <= k <= n, got k = 1.5, n = 5"):
+        table.wilson(1.5, 5)
+
+
+@pytest.mark.parametrize("results", [[{}], "abc", [{"rz0": "10"}], [None]])
+def test_table_i_names_what_is_not_a_sweep_record(results):  # a KeyError or TypeError from deep inside
+    with pytest.raises(ValueError, match="results: record 0 is not a sweep record"):
+        table.table_i(results)
+    assert table.table_i([]) == []
 
 
 def test_a_sweep_into_a_file_is_refused(tmp_path):
