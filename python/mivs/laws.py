@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import inspect
 import os
 from dataclasses import dataclass
 from importlib import metadata
@@ -92,21 +93,38 @@ def get(name: str) -> Method:
     return _REGISTRY[name]
 
 
-def check_options(method: Method, options: dict) -> None:
-    """Raises ValueError for MI options given to a method that takes none, or bad ones
-    (``prefilter_sigma`` > 0, ``hessian`` one of MIServo.HESSIANS) before a law is built."""
+def check_options(method: Method, options: dict, single_level: bool = False) -> None:
+    """Raises ValueError for MI options given to a method that takes none, unknown ones, or bad
+    ones (``prefilter_sigma`` > 0, ``hessian`` one of MIServo.HESSIANS) before a law is built.
+    ``single_level``: the MI law is one ``MIServo`` (``as_printed``, or across modalities)."""
+    if not isinstance(options, dict):
+        raise ValueError(f"law_options: expected a dict of MI options, got {options!r}")
     if options and not method.mi_options:
         raise ValueError(f"law_options: the {method.name} method takes no MI options, got {sorted(options)}")
+    known = _law_option_names(MIServo if single_level else CoarseToFineServo)
+    unknown = sorted(set(options) - set(known))
+    if unknown:
+        law = "MIServo (as printed, or across modalities)" if single_level else "CoarseToFineServo"
+        raise ValueError(f"law_options: {unknown} are not options of the MI law, {law}; its options: "
+                         f"{', '.join(known)}")
     if "prefilter_sigma" in options:
         as_positive(options["prefilter_sigma"], "prefilter_sigma")
     if "hessian" in options:
         as_choice(options["hessian"], "hessian", MIServo.HESSIANS)
 
 
+def _law_option_names(law) -> tuple[str, ...]:
+    """The keyword arguments of ``law`` that ``mi_law`` leaves to ``law_options``: not the image,
+    the camera, nor what TaskConfig sets (depth, gain, bins, debias)."""
+    taken = {"self", "reference", "camera", "depth", "gain", "bins", "debias"}
+    names = [p for p in inspect.signature(law.__init__).parameters if p not in taken]
+    return tuple(sorted({*names, "prefilter_sigma"}))  # CoarseToFineServo: the finest level's width
+
+
 def build(task, reference, camera, depth_map=None):
     """The law of ``task`` (its ``method``) for the desired image ``reference``."""
     method = get(task.method)
-    check_options(method, task.law_options)
+    check_options(method, task.law_options, single_level=task.as_printed or task.reference_texture is not None)
     if method.needs_depth_map:
         return method.build(task, reference, camera, depth_map=depth_map)
     return method.build(task, reference, camera)

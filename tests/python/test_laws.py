@@ -67,6 +67,17 @@ def test_the_registry_refuses_bad_entries():
     _, cam, ref = _desired()
     with pytest.raises(ValueError, match="law_options"):  # an MI option given to the SSD law
         laws.build(TaskConfig(method="ssd", size=(160, 120), law_options={"hessian": "current"}), ref, cam)
+    # an unknown option: named when the task is checked, not as a TypeError once the law is built
+    with pytest.raises(ValueError, match=r"law_options: \['zz'\] are not options of the MI law, CoarseToFineServo"):
+        TaskConfig(law_options={"zz": 1}).validate()
+    with pytest.raises(ValueError, match=r"law_options: \['switch_ratio'\] are not options of the MI law, MIServo"):
+        TaskConfig(as_printed=True, law_options={"switch_ratio": 0.5}).validate()
+    with pytest.raises(ValueError, match=r"law_options: \['gain'\] are not options"):  # a TaskConfig field
+        TaskConfig(law_options={"gain": 5.0}).validate()
+    with pytest.raises(ValueError, match="law_options: expected a dict"):
+        TaskConfig(law_options=[("hessian", "current")]).validate()
+    TaskConfig(law_options={"switch_ratio": 0.5, "prefilter_sigma": 1.5}).validate()
+    TaskConfig(as_printed=True, law_options={"prefilter": False, "prefilter_sigma": 1.5}).validate()
 
 
 def test_a_servo_loop_reports_how_it_ended():
