@@ -99,7 +99,7 @@ def _sweep(args) -> int:
             size = ()
         if len(size) != 2:
             return _fail(f"size: expected WxH with W, H >= 8, e.g. 320x240, got {args.size!r}")
-    from .tasks import TaskConfig, check_task
+    from .tasks import TaskConfig
 
     extra = {"background": args.background, **task_options(args, TaskConfig)}
     cfg = SweepConfig(grid=args.grid, rz=rz, method=args.method, renderer=args.renderer,
@@ -110,7 +110,6 @@ def _sweep(args) -> int:
     if args.workers < 1:
         return _fail(f"workers: expected >= 1, got {args.workers}")
     out_dir = _out_dir(args.out)
-    check_task(cfg.task(None))
     total = len(grid_tasks(cfg))
     sys.stderr.write(f"mivs: sweep of {total} tasks ({args.method}, {args.protocol} protocol, {args.renderer}, "
                      f"{args.workers} workers, {args.backend}) into {out_dir}/\n")

@@ -17,7 +17,7 @@ import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -103,6 +103,15 @@ class SweepConfig:
             raise ValueError(f"sample: expected a positive number of starts, got {self.sample}")
         if self.size is not None and (len(self.size) != 2 or min(self.size) < 8):
             raise ValueError(f"size: expected WxH with W, H >= 8, e.g. 320x240, got {self.size!r}")
+        if not isinstance(self.extra, dict):
+            raise ValueError(f"extra: expected a dict of TaskConfig fields, got {self.extra!r}")
+        taken = sorted(set(self.extra) & SWEEP_SETS)
+        if taken:
+            raise ValueError(f"extra: {taken} are set by the sweep (its own settings and stop rule), not extra fields")
+        unknown = sorted(set(self.extra) - {f.name for f in fields(TaskConfig)})
+        if unknown:
+            raise ValueError(f"extra: {unknown} are not TaskConfig fields")
+        check_task(self.task())  # every task's checks at the nominal start: texture, law options, extra fields
         return self
 
     def task(self, start=None) -> TaskConfig:
@@ -182,6 +191,11 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
                     tasks.append({"id": tid, "rz0": float(rz), "grid": [float(x), float(y), float(z)],
                                   "start": list(start)})
     return tasks
+
+
+#: The TaskConfig fields that _task_config sets from the sweep (``extra`` may not).
+SWEEP_SETS = frozenset({"method", "renderer", "texture", "stop", "distance", "debias", "as_printed", "tilt", "scene",
+                        "start"})
 
 
 def _task_config(cfg: SweepConfig, start) -> TaskConfig:

@@ -62,6 +62,20 @@ def test_table_i_names_what_is_not_a_sweep_record(results):  # a KeyError or Typ
     assert table.table_i([]) == []
 
 
+@pytest.mark.parametrize(("setting", "message"), [
+    (dict(extra={"zz": 1}), r"extra: \['zz'\] are not TaskConfig fields"),
+    (dict(extra={"method": "ssd"}), r"extra: \['method'\] are set by the sweep"),
+    (dict(extra=[("gain", 5.0)]), "extra: expected a dict of TaskConfig fields"),
+    (dict(extra={"gain": -1.0}), "gain: expected a finite value > 0"),
+    (dict(extra={"law_options": {"zz": 1}}), r"law_options: \['zz'\] are not options of the MI law"),
+    (dict(texture="/no/such/texture.png"), "texture: no such file")])
+def test_a_sweep_checks_its_tasks_before_it_runs_any(tmp_path, setting, message):
+    # each of these ran, and wrote a record per task with an error as its reason (or a TypeError)
+    with pytest.raises(ValueError, match=message):
+        run_sweep(SweepConfig(grid=1, rz=(0,), max_iter=2, **setting), tmp_path / "sweep")
+    assert not (tmp_path / "sweep" / "results.jsonl").exists()
+
+
 def test_a_sweep_into_a_file_is_refused(tmp_path):
     (tmp_path / "taken").write_text("")
     with pytest.raises(ValueError, match="out_dir: cannot make the folder .*taken: a file is in the way"):
