@@ -17,7 +17,7 @@ import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -37,13 +37,15 @@ from .table import (  # noqa: F401 - the sweep's records and tables, published h
     wilson,
     write_tables,
 )
-from .tasks import TaskConfig, check_task, run_task, task_stop
+from .tasks import TaskConfig, check_fields, check_task, run_task, task_stop
 
 __all__ = ["PAPER_TABLE_I", "SweepConfig", "completed_prefix", "grid_tasks", "load_results", "run_order", "run_sweep",
            "table_i"]
 
 #: Desired camera height (m): atan(2 / 1.155) = 60 degrees at the grid's x = +-2 m.
 DESIRED_DISTANCE = 1.155
+#: The TaskConfig fields that the sweep sets itself (its own settings and stop rule; ``extra`` may not).
+SWEEP_SETS = frozenset("method renderer texture stop distance debias as_printed tilt scene start".split())
 #: The sweep protocols: image size, iteration budget and stall window (0: none).
 #: "paper" is the faithful one (the paper's image size; a task ends at rest, diverged,
 #: out of the workspace, on MI collapse or after 5000 iterations); "fast" is a quick
@@ -103,14 +105,7 @@ class SweepConfig:
             raise ValueError(f"sample: expected a positive number of starts, got {self.sample}")
         if self.size is not None and (len(self.size) != 2 or min(self.size) < 8):
             raise ValueError(f"size: expected WxH with W, H >= 8, e.g. 320x240, got {self.size!r}")
-        if not isinstance(self.extra, dict):
-            raise ValueError(f"extra: expected a dict of TaskConfig fields, got {self.extra!r}")
-        taken = sorted(set(self.extra) & SWEEP_SETS)
-        if taken:
-            raise ValueError(f"extra: {taken} are set by the sweep (its own settings and stop rule), not extra fields")
-        unknown = sorted(set(self.extra) - {f.name for f in fields(TaskConfig)})
-        if unknown:
-            raise ValueError(f"extra: {unknown} are not TaskConfig fields")
+        check_fields(self.extra, "extra", taken=SWEEP_SETS)
         check_task(self.task())  # every task's checks at the nominal start: texture, law options, extra fields
         return self
 
@@ -191,11 +186,6 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
                     tasks.append({"id": tid, "rz0": float(rz), "grid": [float(x), float(y), float(z)],
                                   "start": list(start)})
     return tasks
-
-
-#: The TaskConfig fields that _task_config sets from the sweep (``extra`` may not).
-SWEEP_SETS = frozenset({"method", "renderer", "texture", "stop", "distance", "debias", "as_printed", "tilt", "scene",
-                        "start"})
 
 
 def _task_config(cfg: SweepConfig, start) -> TaskConfig:

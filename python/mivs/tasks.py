@@ -229,6 +229,17 @@ def _desired_image(cfg: TaskConfig, sim, camera, w_T_cd) -> np.ndarray:
         other.close()
 
 
+def check_fields(options, name: str, taken=frozenset()) -> None:
+    """Raises ValueError unless ``options`` is a dict of TaskConfig fields, none of them in ``taken``."""
+    if not isinstance(options, dict):
+        raise ValueError(f"{name}: expected a dict of TaskConfig fields, got {options!r}")
+    if set(options) & set(taken):
+        raise ValueError(f"{name}: {sorted(set(options) & set(taken))} are set by the sweep itself, not extra fields")
+    unknown = sorted(set(options) - {f.name for f in fields(TaskConfig)})
+    if unknown:
+        raise ValueError(f"{name}: {unknown} are not TaskConfig fields")
+
+
 def check_task(cfg: TaskConfig) -> None:
     """Raises ValueError for what would stop ``run_task`` before it starts."""
     _prepare(cfg)
