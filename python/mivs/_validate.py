@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
@@ -66,6 +67,12 @@ def as_bins(bins) -> int:
     return int(bins)
 
 
+def is_whole(value) -> bool:
+    """A real number without a fractional part (90 or 90.0; not True, NaN, inf or '90')."""
+    return (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+            and float(value).is_integer())
+
+
 def as_count(value, name: str) -> int:
     """An integer >= 1 (a number of iterations, calls, ...)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
@@ -115,7 +122,7 @@ def as_image_size(size) -> tuple[int, int]:
     """``size`` as (width, height) in pixels, both integers >= 1."""
     try:
         w, h = size
-        ok = all(float(x).is_integer() and x >= 1 for x in (w, h))
+        ok = all(is_whole(x) and x >= 1 for x in (w, h))
     except (TypeError, ValueError):
         ok = False
     if not ok:

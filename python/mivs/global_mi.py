@@ -102,10 +102,10 @@ class GlobalMIServo:
             self.reference, self.camera, depth=self.depth, gain=self.gain, bins=self.bins,
             sigmas=coarse_to_fine_sigmas(w))
         self._levels = {}
-        for width in (self.search.coarse_width, int(track_width), 160):
+        for width in (self.search.coarse_width, track_width, 160):
             width = min(width, w)
             self._levels[width] = (_area(self.reference, width), _scaled(self.camera, w / width))
-        self.track_width = min(int(track_width), w)
+        self.track_width = min(track_width, w)
         self.estimate = None  # cd_T_c, the estimated current pose in the desired frame
         self.iteration = 0
         self.switch_iteration = None

@@ -32,7 +32,8 @@ from .information import PREFILTER_SIGMA
 from .mi import MIServo
 from .photometric import PhotometricServo
 
-__all__ = ["ControlLaw", "Method", "build", "check_options", "get", "load_plugins", "mi_law", "names", "register"]
+__all__ = ["ControlLaw", "Method", "build", "check_options", "get", "load_plugins", "mi_law", "names", "register",
+           "single_level"]
 
 
 @runtime_checkable
@@ -113,6 +114,12 @@ def check_options(method: Method, options: dict, single_level: bool = False) -> 
         as_choice(options["hessian"], "hessian", MIServo.HESSIANS)
 
 
+def single_level(task) -> bool:
+    """Whether ``mi_law`` builds one ``MIServo`` for ``task`` (as printed, or across modalities)
+    rather than a ``CoarseToFineServo``: the law whose options ``law_options`` are."""
+    return bool(task.as_printed) or task.reference_texture is not None
+
+
 def _law_option_names(law) -> tuple[str, ...]:
     """The keyword arguments of ``law`` that ``mi_law`` leaves to ``law_options``: not the image,
     the camera, nor what TaskConfig sets (depth, gain, bins, debias)."""
@@ -124,7 +131,7 @@ def _law_option_names(law) -> tuple[str, ...]:
 def build(task, reference, camera, depth_map=None):
     """The law of ``task`` (its ``method``) for the desired image ``reference``."""
     method = get(task.method)
-    check_options(method, task.law_options, single_level=task.as_printed or task.reference_texture is not None)
+    check_options(method, task.law_options, single_level=single_level(task))
     if method.needs_depth_map:
         return method.build(task, reference, camera, depth_map=depth_map)
     return method.build(task, reference, camera)

@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import math
-import numbers
-
 import numpy as np
 
 from . import _core
-from ._validate import as_camera, as_choice, as_depth, as_flag, as_image, as_mask, as_positive, same_shape
+from ._validate import as_camera, as_choice, as_depth, as_flag, as_image, as_mask, as_positive, is_whole, same_shape
 from .camera import CameraIntrinsics
 from .information import prefilter as _prefilter
 
@@ -77,10 +74,10 @@ class PhotometricServo:
         self.gain = as_positive(gain, "gain")
         self.mu = _as_mu(mu, "mu")
         self.mu_final = None if mu_final is None else _as_mu(mu_final, "mu_final")
-        if not _whole(mu_switch) or mu_switch < 0:
+        if not is_whole(mu_switch) or mu_switch < 0:
             raise ValueError(f"mu_switch: expected an integer >= 0, got {mu_switch!r}")
         self.mu_switch = int(mu_switch)
-        if not _whole(border) or not 1 <= 2 * border < min(ref.shape):
+        if not is_whole(border) or not 1 <= 2 * border < min(ref.shape):
             raise ValueError(f"border: expected an integer >= 1 that leaves pixels inside the {ref.shape[0]}x"
                              f"{ref.shape[1]} reference, got {border!r}")
         self.border = int(border)
@@ -143,9 +140,3 @@ def _as_mu(value, name: str) -> float:
     if not np.isfinite(out) or out < 0:
         raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
     return out
-
-
-def _whole(value) -> bool:
-    """A real number without a fractional part (90 or 90.0; not True, NaN or '90')."""
-    return (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
-            and float(value).is_integer())

@@ -14,7 +14,7 @@ from enum import Enum
 
 import numpy as np
 
-from ._validate import as_count, as_flag, as_pose, as_positive
+from ._validate import as_count, as_flag, as_pose, as_positive, is_whole
 from .geometry import _expm, _pose_error
 
 __all__ = ["Safety", "ServoResult", "Status", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]
@@ -123,7 +123,7 @@ class StopRule:
     stall_progress: float = 0.01
 
     def __post_init__(self) -> None:
-        if isinstance(self.max_iter, bool) or int(self.max_iter) != self.max_iter or self.max_iter < 1:
+        if not is_whole(self.max_iter) or self.max_iter < 1:
             raise ValueError(f"max_iter: expected a positive integer, got {self.max_iter!r}")
         as_count(self.patience, "patience")
         as_flag(self.stop_on_success, "stop_on_success")

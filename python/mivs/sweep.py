@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import laws
-from ._validate import as_flag, as_positive, as_seed
+from ._validate import as_positive, as_seed, is_whole
 from .protocol import desired_pose, look_at_start, view_centre
 from .table import (  # noqa: F401 - the sweep's records and tables, published here first
     LOOSE,
@@ -44,8 +44,6 @@ __all__ = ["PAPER_TABLE_I", "SweepConfig", "completed_prefix", "grid_tasks", "lo
 
 #: Desired camera height (m): atan(2 / 1.155) = 60 degrees at the grid's x = +-2 m.
 DESIRED_DISTANCE = 1.155
-#: The TaskConfig fields that the sweep sets itself (its own settings and stop rule; ``extra`` may not).
-SWEEP_SETS = frozenset("method renderer texture stop distance debias as_printed tilt scene start".split())
 #: The sweep protocols: image size, iteration budget and stall window (0: none).
 #: "paper" is the faithful one (the paper's image size; a task ends at rest, diverged,
 #: out of the workspace, on MI collapse or after 5000 iterations); "fast" is a quick
@@ -92,10 +90,7 @@ class SweepConfig:
         for name in ("extent_xy", "extent_z"):
             as_positive(getattr(self, name), name)
         as_seed(self.seed)
-        as_flag(self.as_printed, "as_printed")
-        if self.debias is not None:
-            as_flag(self.debias, "debias")
-        if isinstance(self.grid, bool) or int(self.grid) != self.grid or not 1 <= self.grid <= 101:
+        if not is_whole(self.grid) or not 1 <= self.grid <= 101:
             raise ValueError(f"grid: expected 1 to 101 points per axis, got {self.grid}")
         if self.max_iter is not None and not (isinstance(self.max_iter, int) and self.max_iter >= 1):
             raise ValueError(f"max_iter: expected a positive integer, got {self.max_iter}")
@@ -105,8 +100,8 @@ class SweepConfig:
             raise ValueError(f"sample: expected a positive number of starts, got {self.sample}")
         if self.size is not None and (len(self.size) != 2 or min(self.size) < 8):
             raise ValueError(f"size: expected WxH with W, H >= 8, e.g. 320x240, got {self.size!r}")
-        check_fields(self.extra, "extra", taken=SWEEP_SETS)
-        check_task(self.task())  # every task's checks at the nominal start: texture, law options, extra fields
+        check_fields(self.extra, "extra", taken={*_sweep_fields(self), "start"})
+        check_task(self.task())  # every task's checks at the nominal start: flags, texture, law options
         return self
 
     def task(self, start=None) -> TaskConfig:
@@ -126,7 +121,7 @@ def sample_indices(n: int, sample: int | None, seed: int) -> list[int]:
     without replacement by numpy's default_rng(seed), sorted (the same for every method)."""
     if sample is None:
         return list(range(n))
-    if isinstance(sample, bool) or int(sample) != sample or sample < 1:
+    if not is_whole(sample) or sample < 1:
         raise ValueError(f"sample: expected a positive number of starts, got {sample!r}")
     pick = np.random.default_rng(int(seed)).choice(n, size=min(int(sample), n), replace=False)
     return sorted(int(i) for i in pick)
@@ -188,16 +183,21 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
     return tasks
 
 
-def _task_config(cfg: SweepConfig, start) -> TaskConfig:
+def _sweep_fields(cfg: SweepConfig) -> dict:
+    """The TaskConfig fields a sweep sets from its own settings (``extra`` may not set them)."""
     # success: STRICT; at rest: < 10 um per iteration; diverged: 3x the initial error (rotation included) + 0.5 m
     stop = task_stop(max_iter=cfg.resolved("max_iter"), tol_t=STRICT[0], tol_r=STRICT[1], rest_t=1e-5, rest_r=1e-3,
                      stall_window=cfg.resolved("stall_window"))
+    return {"method": cfg.method, "renderer": cfg.renderer, "texture": cfg.texture, "stop": stop,
+            "distance": DESIRED_DISTANCE, "debias": cfg.debias, "as_printed": cfg.as_printed, "tilt": cfg.tilt,
+            "scene": cfg.scene}
+
+
+def _task_config(cfg: SweepConfig, start) -> TaskConfig:
     options = {"diverge_margin": 0.5, "size": tuple(cfg.resolved("size")), **cfg.extra}
     if start is not None:
         options["start"] = tuple(start)
-    return TaskConfig(method=cfg.method, renderer=cfg.renderer, texture=cfg.texture, stop=stop,
-                      distance=DESIRED_DISTANCE, debias=cfg.debias, as_printed=cfg.as_printed, tilt=cfg.tilt,
-                      scene=cfg.scene, **options)
+    return TaskConfig(**_sweep_fields(cfg), **options)
 
 
 def run_one(cfg: SweepConfig, task: dict) -> dict:

@@ -85,8 +85,7 @@ class TaskConfig:
         return self.distance / math.cos(math.radians(self.tilt))
 
     def validate(self) -> TaskConfig:
-        laws.check_options(laws.get(self.method), self.law_options,
-                           single_level=self.as_printed or self.reference_texture is not None)
+        laws.check_options(laws.get(self.method), self.law_options, single_level=laws.single_level(self))
         as_choice(self.scene, "scene", SCENES)
         as_choice(self.perturb, "perturb", PERTURBATIONS)
         as_choice(self.renderer, "renderer", RENDERERS)

@@ -168,7 +168,9 @@ def test_a_run_within_tolerance_at_the_iteration_limit_says_so():
 @pytest.mark.parametrize(("kw", "match"), [({"stall_window": -1}, "stall_window"),
                                            ({"stall_progress": 1.0}, "stall_progress"),
                                            ({"patience": 0}, "patience: expected a positive integer, got 0"),
-                                           ({"patience": 2.5}, "patience: expected a positive integer")])
+                                           ({"patience": 2.5}, "patience: expected a positive integer"),
+                                           ({"max_iter": float("nan")}, "max_iter: expected a positive integer"),
+                                           ({"max_iter": "300"}, "max_iter: expected a positive integer")])
 def test_bad_stop_rules_are_refused(kw, match):  # patience 0 ended every run "at rest" at iteration 1
     with pytest.raises(ValueError, match=match):
         StopRule(**kw)

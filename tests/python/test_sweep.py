@@ -32,6 +32,12 @@ def test_grid_follows_the_paper_protocol():
     assert np.linalg.norm(side["start"][3:]) == pytest.approx(60.0, abs=0.1)
 
 
+@pytest.mark.parametrize("grid", ["5", float("nan"), 2.5, True])
+def test_a_grid_size_that_is_not_a_whole_number_is_named(grid):
+    with pytest.raises(ValueError, match="grid: expected 1 to 101 points per axis"):
+        SweepConfig(grid=grid).validate()
+
+
 @pytest.mark.parametrize(("setting", "message"), [
     (dict(rz=(10.5, 10.7)), None), (dict(rz=(0, -0.0)), "rz: expected distinct angles"),
     (dict(rz=(float("nan"),)), r"rz: expected angles in \[-180, 180\]"), (dict(rz=(200,)), "rz: expected angles"),
