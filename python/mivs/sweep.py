@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -23,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from . import laws
-from ._validate import as_positive, as_seed, is_whole
+from ._validate import as_count, as_image_size, as_positive, as_seed, is_whole
 from .protocol import desired_pose, look_at_start, view_centre
 from .table import (  # noqa: F401 - the sweep's records and tables, published here first
     LOOSE,
@@ -80,11 +81,12 @@ class SweepConfig:
         """Raises ValueError naming the first bad setting (run_sweep calls it)."""
         laws.get(self.method)
         self.resolved("size")  # checks the protocol
-        if not self.rz:
-            raise ValueError("rz: expected at least one angle")
-        angles = [float(a) for a in self.rz]
-        if not all(math.isfinite(a) and -180.0 <= a <= 180.0 for a in angles):
-            raise ValueError(f"rz: expected angles in [-180, 180] deg, got {self.rz}")
+        try:
+            angles = [float(a) for a in self.rz if not isinstance(a, (bool, str))]
+        except (TypeError, ValueError):
+            angles = []
+        if not angles or len(angles) != len(self.rz) or not all(math.isfinite(a) and abs(a) <= 180.0 for a in angles):
+            raise ValueError(f"rz: expected one or more angles in [-180, 180] deg, got {self.rz!r}")
         if len({rz_tag(a) for a in angles}) != len(angles):
             raise ValueError(f"rz: expected distinct angles, got {self.rz}")
         for name in ("extent_xy", "extent_z"):
@@ -92,13 +94,13 @@ class SweepConfig:
         as_seed(self.seed)
         if not is_whole(self.grid) or not 1 <= self.grid <= 101:
             raise ValueError(f"grid: expected 1 to 101 points per axis, got {self.grid}")
-        if self.max_iter is not None and not (isinstance(self.max_iter, int) and self.max_iter >= 1):
-            raise ValueError(f"max_iter: expected a positive integer, got {self.max_iter}")
-        if self.stall_window is not None and not (isinstance(self.stall_window, int) and self.stall_window >= 0):
-            raise ValueError(f"stall: expected >= 0 iterations, got {self.stall_window}")
-        if self.sample is not None and not (isinstance(self.sample, int) and self.sample >= 1):
-            raise ValueError(f"sample: expected a positive number of starts, got {self.sample}")
-        if self.size is not None and (len(self.size) != 2 or min(self.size) < 8):
+        for name in ("max_iter", "sample"):
+            if getattr(self, name) is not None:
+                as_count(getattr(self, name), name)
+        stall = self.stall_window
+        if stall is not None and (isinstance(stall, bool) or not isinstance(stall, numbers.Integral) or stall < 0):
+            raise ValueError(f"stall_window: expected an integer >= 0 (0: no stall rule), got {stall!r}")
+        if self.size is not None and min(as_image_size(self.size)) < 8:
             raise ValueError(f"size: expected WxH with W, H >= 8, e.g. 320x240, got {self.size!r}")
         check_fields(self.extra, "extra", taken={*_sweep_fields(self), "start"})
         check_task(self.task())  # every task's checks at the nominal start: flags, texture, law options

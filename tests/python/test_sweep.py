@@ -40,7 +40,12 @@ def test_a_grid_size_that_is_not_a_whole_number_is_named(grid):
 
 @pytest.mark.parametrize(("setting", "message"), [
     (dict(rz=(10.5, 10.7)), None), (dict(rz=(0, -0.0)), "rz: expected distinct angles"),
-    (dict(rz=(float("nan"),)), r"rz: expected angles in \[-180, 180\]"), (dict(rz=(200,)), "rz: expected angles"),
+    (dict(rz=(float("nan"),)), r"rz: expected one or more angles in \[-180, 180\]"), (dict(rz=(200,)), "rz: expected"),
+    (dict(rz=()), "rz: expected one or more"), (dict(rz=30), "rz: expected"), (dict(rz=("a",)), "rz: expected"),
+    (dict(rz="0,10"), "rz: expected"), (dict(size=160), r"size: expected \(width, height\)"),
+    (dict(size=(4, 3)), "size: expected WxH with W, H >= 8"), (dict(max_iter=True), "max_iter: expected a positive"),
+    (dict(max_iter=0), "max_iter"), (dict(sample=2.5), "sample: expected a positive integer"),
+    (dict(stall_window=-1), r"stall_window: expected an integer >= 0"), (dict(stall_window="100"), "stall_window"),
     (dict(extent_xy=-1.0), "extent_xy: expected a finite value > 0"), (dict(extent_z=float("inf")), "extent_z"),
     (dict(seed=-1, sample=3), "seed: expected an integer >= 0")])
 def test_a_bad_grid_setting_is_named_and_every_task_has_its_own_id(setting, message):
