@@ -105,8 +105,13 @@ def as_vector6(values, name: str, what: str) -> np.ndarray:
     return out.reshape(6)
 
 
+#: How far a pose's rotation may be from orthonormal, and its last row from (0, 0, 0, 1): wide
+#: enough for a pose printed to six digits, narrow enough to refuse a scaled or sheared matrix.
+POSE_TOLERANCE = 1e-4
+
+
 def as_pose(t, name: str) -> np.ndarray:
-    """``t`` as a finite 4x4 float array, or a ValueError naming ``name``."""
+    """``t`` as a finite rigid 4x4 float array, or a ValueError naming ``name``."""
     try:
         out = np.asarray(t, dtype=float)
     except (TypeError, ValueError):
@@ -115,6 +120,11 @@ def as_pose(t, name: str) -> np.ndarray:
         raise ValueError(f"{name}: expected a 4x4 pose, got shape {out.shape}")
     if not np.isfinite(out).all():
         raise ValueError(f"{name}: expected a finite 4x4 pose, got non-finite values")
+    r = out[:3, :3]
+    off = max(np.abs(r.T @ r - np.eye(3)).max(), np.abs(out[3] - (0.0, 0.0, 0.0, 1.0)).max())
+    if off > POSE_TOLERANCE or np.linalg.det(r) < 0.0:
+        raise ValueError(f"{name}: expected a rigid 4x4 pose (an orthonormal rotation with determinant +1, "
+                         f"last row 0 0 0 1, to {POSE_TOLERANCE:g}), got one {off:.2g} off")
     return out
 
 

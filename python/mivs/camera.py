@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,11 +62,16 @@ class CameraIntrinsics:
         This is MuJoCo's camera model: py = (height / 2) / tan(fovy / 2),
         u0 = (width - 1) / 2, v0 = (height - 1) / 2.
         """
-        fovy = float(fovy_deg)
+        try:
+            fovy = float(fovy_deg)
+        except (TypeError, ValueError):
+            fovy = math.nan
         if not 0.0 < fovy < 180.0:
-            raise ValueError(f"fovy_deg: expected a value in (0, 180), got {fovy_deg}")
-        if int(width) < 1 or int(height) < 1:
-            raise ValueError(f"width, height: expected positive sizes, got {width}, {height}")
+            raise ValueError(f"fovy_deg: expected a value in (0, 180), got {fovy_deg!r}")
+        for name, n in (("width", width), ("height", height)):
+            if (isinstance(n, bool) or not isinstance(n, numbers.Real) or not math.isfinite(n)
+                    or not float(n).is_integer() or n < 1):
+                raise ValueError(f"{name}: expected a whole number of pixels >= 1, got {n!r}")
         f = 0.5 * int(height) / math.tan(math.radians(fovy) / 2.0)
         return cls(f, f, (int(width) - 1) / 2.0, (int(height) - 1) / 2.0)
 

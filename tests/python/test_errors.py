@@ -126,11 +126,15 @@ def test_the_kernel_finds_a_bad_pixel_wherever_it_is(rng, bins, masked, value):
     np.testing.assert_array_equal(kernel.derivatives(img, kind="none").gradient, expected[1])
 
 
-def test_bad_fovy():
-    with pytest.raises(ValueError, match="fovy_deg"):
-        mivs.CameraIntrinsics.from_fovy(0.0, 320, 240)
-    with pytest.raises(ValueError, match="width, height"):
-        mivs.CameraIntrinsics.from_fovy(60.0, 0, 240)
+@pytest.mark.parametrize(("args", "match"), [
+    ((0.0, 320, 240), "fovy_deg: expected a value in"), (("wide", 320, 240), "fovy_deg: expected a value in"),
+    ((60.0, 0, 240), "width: expected a whole number of pixels >= 1, got 0"),
+    ((60.0, 320.5, 240), "width: expected a whole number of pixels >= 1, got 320.5"),
+    ((60.0, 320, True), "height: expected a whole number"), ((60.0, 320, "240"), "height: expected a whole number")])
+def test_bad_fovy_or_size(args, match):
+    with pytest.raises(ValueError, match=match):
+        mivs.CameraIntrinsics.from_fovy(*args)
+    assert mivs.CameraIntrinsics.from_fovy(60.0, 320.0, np.int64(240)).u0 == 159.5
 
 
 @pytest.mark.parametrize("depth", [0.0, -1.0, np.nan, np.inf, "far", 1e-9, 1e9])
@@ -208,10 +212,20 @@ def test_uint8_and_float_inputs_agree(images, cam):
     (lambda: mivs.pose_from_offset(np.eye(3), np.zeros(6)), r"w_T_cd: expected a 4x4 pose, got shape \(3, 3\)"),
     (lambda: mivs.pose_error(np.full((4, 4), np.nan), np.eye(4)), "w_T_c: expected a finite 4x4 pose"),
     (lambda: mivs.pose_error(np.eye(4), np.eye(3)), "w_T_cd: expected a 4x4 pose"),
+    (lambda: mivs.pose_error(np.eye(4), np.ones((4, 4))), r"w_T_cd: expected a rigid 4x4 pose .* got one 3 off"),
+    (lambda: mivs.pose_error(np.diag([1.01, 1, 1, 1]), np.eye(4)), "w_T_c: expected a rigid 4x4 pose"),
+    (lambda: mivs.pose_from_offset(np.diag([1, 1, -1, 1]), np.zeros(6)), "w_T_cd: expected a rigid 4x4 pose"),
+    (lambda: mivs.pose_from_offset(np.diag([1, 1, 1, 2]), np.zeros(6)), "w_T_cd: expected a rigid 4x4 pose"),
 ])
 def test_the_pose_helpers_name_a_bad_pose_or_twist(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_a_pose_printed_to_six_digits_is_rigid_enough():
+    w_T_c = mivs.pose_from_offset(np.eye(4), [0.1, -0.2, 0.3, 20, -35, 50])
+    t, _ = mivs.pose_error(np.round(w_T_c, 6), w_T_c)
+    assert t < 1e-6
 
 
 def test_the_planar_scene_names_a_bad_size_or_pose():
