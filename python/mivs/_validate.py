@@ -67,10 +67,14 @@ def as_bins(bins) -> int:
     return int(bins)
 
 
+def is_real(value) -> bool:
+    """A finite real number (90 or 90.5; not True, NaN, inf or '90')."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def is_whole(value) -> bool:
     """A real number without a fractional part (90 or 90.0; not True, NaN, inf or '90')."""
-    return (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
-            and float(value).is_integer())
+    return is_real(value) and float(value).is_integer()
 
 
 def as_count(value, name: str) -> int:

@@ -131,11 +131,18 @@ def plot_convergence_domain(results, path, rz0=None) -> Path:
     """Fig. 9 style: initial camera centres that converged (green) or not (red), in 3-D
     and in the slices x = 0, y = 0, z = 0 of the grid, for one rz0."""
     plt = _pyplot()
-    from .table import STRICT, convergence_hull, meets
+    from .table import STRICT, convergence_hull, meets, sweep_records
 
+    results = sweep_records(results)
+    if not results:
+        raise ValueError("results: no sweep records to plot")
     rz0 = min(r["rz0"] for r in results) if rz0 is None else rz0
     rs = [r for r in results if r["rz0"] == rz0]
-    pts = np.array([r["grid"] for r in rs])
+    if not rs:
+        raise ValueError(f"rz0: no records at {rz0!r} deg (they have {sorted({r['rz0'] for r in results})})")
+    if not all(np.shape(r.get("grid")) == (3,) for r in rs):
+        raise ValueError("results: every record needs its 'grid' position (x, y, z), as a sweep writes it")
+    pts = np.array([r["grid"] for r in rs], dtype=float)
     ok = np.array([meets(r, STRICT) for r in rs])
     fig = plt.figure(figsize=(14, 3.8), constrained_layout=True)
     ax = fig.add_subplot(1, 4, 1, projection="3d")

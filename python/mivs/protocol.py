@@ -13,8 +13,9 @@ import math
 import cv2
 import numpy as np
 
+from ._validate import as_choice, is_real
 from .geometry import pose_from_offset
-from .sim.common import DRAPE_RELIEF
+from .sim.common import DRAPE_RELIEF, SCENES
 from .sim.planar import fronto_parallel_pose
 
 __all__ = ["PAPER_TASKS", "desired_pose", "look_at_start", "parse_start", "view_centre"]
@@ -38,6 +39,9 @@ def parse_start(text) -> tuple[float, ...]:
 def desired_pose(distance: float, tilt_deg: float = 0.0, scene: str = "plane") -> np.ndarray:
     """w_T_cd of a task: ``distance`` above the surface (its mean for the drape), looking
     straight down, then turned by ``tilt_deg`` about its own x axis (a plane seen obliquely)."""
+    as_choice(scene, "scene", SCENES)
+    if not (is_real(tilt_deg) and abs(tilt_deg) < 90.0):
+        raise ValueError(f"tilt: expected an angle in (-90, 90) deg, got {tilt_deg!r}")
     height = distance + (DRAPE_RELIEF / 2 if scene == "drape" else 0.0)
     w_T_cd = fronto_parallel_pose(height)
     return pose_from_offset(w_T_cd, [0.0, 0.0, 0.0, tilt_deg, 0.0, 0.0]) if tilt_deg else w_T_cd
@@ -57,10 +61,14 @@ def look_at_start(distance, position, rz_deg, target=(0.0, 0.0), w_T_cd=None) ->
     ``position`` (world, m) looking at ``target`` on the plane, turned by ``rz_deg``
     about its optical axis: the protocol of [DM11, Sec. VI-A]. The desired pose is
     ``w_T_cd``, by default fronto-parallel at ``distance``."""
-    c = np.asarray(position, dtype=float)
-    z = np.array([target[0], target[1], 0.0]) - c
+    c = _point(position, 3, "position")
+    if not c[2] > 0.0:
+        raise ValueError(f"position: expected a camera above the plane (z > 0), got {c.tolist()}")
+    if not is_real(rz_deg):
+        raise ValueError(f"rz: expected a finite angle in degrees, got {rz_deg!r}")
+    z = np.array([*_point(target, 2, "target"), 0.0]) - c
     z /= np.linalg.norm(z)
-    x = np.cross([0.0, -1.0, 0.0], z)
+    x = np.cross([0.0, -1.0, 0.0], z)  # not zero: z points down
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     a = math.radians(rz_deg)
@@ -71,6 +79,16 @@ def look_at_start(distance, position, rz_deg, target=(0.0, 0.0), w_T_cd=None) ->
     cd_T_c = np.linalg.inv(fronto_parallel_pose(distance) if w_T_cd is None else w_T_cd) @ w_T_c
     rvec = cv2.Rodrigues(cd_T_c[:3, :3])[0].ravel()
     return tuple(float(v) for v in np.concatenate([cd_T_c[:3, 3], np.degrees(rvec)]))
+
+
+def _point(values, n: int, name: str) -> np.ndarray:
+    try:
+        out = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        out = np.zeros(0)
+    if out.shape != (n,) or not np.isfinite(out).all():
+        raise ValueError(f"{name}: expected {n} finite coordinates (m), got {values!r}")
+    return out
 
 
 #: Start offsets of the Section V-A tasks, chosen to have the paper's initial

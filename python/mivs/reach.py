@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from .servo import StopRule
-from .tasks import PAPER_TASKS, TaskConfig, run_task, task_stop
+from .tasks import PAPER_TASKS, TaskConfig, check_fields, run_task, task_stop
 
 __all__ = ["REACH_STARTS", "failure_mode", "run_case"]
 
@@ -66,6 +66,8 @@ def failure_mode(summary: dict) -> str:
     workspace, lost the view (MI collapse: the images no longer share information),
     local optimum (at rest away from the goal), still moving (the iteration limit),
     or the loop's own reason."""
+    if not (isinstance(summary, dict) and {"converged", "reason"} <= set(summary)):
+        raise ValueError(f"summary: expected a task summary with 'converged' and 'reason', got {summary!r}")
     if summary["converged"]:
         return "converged"
     for key, mode in _MODES:
@@ -80,6 +82,7 @@ def run_case(texture, start, method: str = "mi", *, max_iter: int = 1500, **conf
     ``config``: TaskConfig fields, and settings of its stop rule (``stall_window=300``)."""
     t0 = time.perf_counter()
     stop = {k: config.pop(k) for k in list(config) if k in STOP_FIELDS}
+    check_fields(config, "config", taken={"renderer", "stop"}, by="run_case")
     texture = texture if isinstance(texture, (str, os.PathLike)) else np.asarray(texture)  # a name, file or image
     cfg = TaskConfig(method=method, renderer="planar", texture=texture, start=tuple(start),
                      stop=task_stop(max_iter=max_iter, **stop), **config)

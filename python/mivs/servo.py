@@ -236,6 +236,9 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
         raise ValueError(f"safety: expected a Safety, got {safety!r}")
     if not callable(getattr(law, "velocity", None)):
         raise ValueError(f"law: expected an object with velocity(image), got {law!r}")
+    for name, f in (("render", render), ("move", move), ("cost", cost), ("check", check), ("progress", progress)):
+        if f is not None and not callable(f):
+            raise ValueError(f"{name}: expected a function, got {f!r}")
     dt = as_positive(dt, "dt")
     w_T_cd = as_pose(w_T_cd, "w_T_cd")
     move = move or (lambda pose, v, h: pose @ _expm(v * h))

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["LOOSE", "NEAR_RADIUS", "PAPER_TABLE_I", "STRICT", "convergence_hull", "format_table", "load_results",
-           "meets", "rz_tag", "table_i", "wilson", "write_tables"]
+           "meets", "rz_tag", "sweep_records", "table_i", "wilson", "write_tables"]
 
 #: [DM11, Table I]: rz0 (deg) -> (convergence %, mean path length m, mean integral m^2).
 PAPER_TABLE_I = {0: (26.7, 1.06, 0.11), 10: (27.6, 1.08, 0.12), 20: (25.2, 1.11, 0.12),
@@ -93,15 +93,21 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 NEAR_RADIUS = 1.0
 
 
+def sweep_records(results) -> list:
+    """``results`` as a list, or a ValueError naming the first item that is no sweep record."""
+    results = list(results)
+    for i, r in enumerate(results):
+        if not isinstance(r, Mapping) or not isinstance(r.get("rz0"), numbers.Real):
+            raise ValueError(f"results: record {i} is not a sweep record (a dict with a numeric 'rz0'): {r!r:.80}")
+    return results
+
+
 def table_i(results) -> list[dict]:
     """Per rz0: convergence ratios (strict with its 95 % interval, loose, 10 % of the
     initial error, strict within NEAR_RADIUS of the goal), mean path length and geodesic
     integral and mean final error over the (strictly) converged runs, convex hull.
     ``results``: sweep records (dicts with ``rz0``; one without a final error did not converge)."""
-    results = list(results)
-    for i, r in enumerate(results):
-        if not isinstance(r, Mapping) or not isinstance(r.get("rz0"), numbers.Real):
-            raise ValueError(f"results: record {i} is not a sweep record (a dict with a numeric 'rz0'): {r!r:.80}")
+    results = sweep_records(results)
     rows = []
     for rz in sorted({r["rz0"] for r in results}):
         rs = [r for r in results if r["rz0"] == rz]

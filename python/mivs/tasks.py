@@ -228,12 +228,12 @@ def _desired_image(cfg: TaskConfig, sim, camera, w_T_cd) -> np.ndarray:
         other.close()
 
 
-def check_fields(options, name: str, taken=frozenset()) -> None:
-    """Raises ValueError unless ``options`` is a dict of TaskConfig fields, none of them in ``taken``."""
+def check_fields(options, name: str, taken=frozenset(), by: str = "the sweep") -> None:
+    """Raises ValueError unless ``options`` is a dict of TaskConfig fields, none in ``taken`` (set by ``by``)."""
     if not isinstance(options, dict):
         raise ValueError(f"{name}: expected a dict of TaskConfig fields, got {options!r}")
     if set(options) & set(taken):
-        raise ValueError(f"{name}: {sorted(set(options) & set(taken))} are set by the sweep itself, not extra fields")
+        raise ValueError(f"{name}: {sorted(set(options) & set(taken))} are set by {by} itself, not extra fields")
     unknown = sorted(set(options) - {f.name for f in fields(TaskConfig)})
     if unknown:
         raise ValueError(f"{name}: {unknown} are not TaskConfig fields")

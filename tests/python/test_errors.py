@@ -4,6 +4,7 @@ import mivs
 import numpy as np
 import pytest
 from conftest import smooth_random_image
+from mivs import protocol, reach
 
 
 @pytest.fixture
@@ -297,3 +298,21 @@ def test_photometric_counts_are_named(images, cam, options, match):
     with pytest.raises(ValueError, match=match):
         mivs.PhotometricServo(reference, cam, **options)
     assert mivs.PhotometricServo(reference, cam, mu_switch=90.0, border=2.0).border == 2
+
+
+@pytest.mark.parametrize(("call", "match"), [
+    (lambda: protocol.desired_pose(1.0, 95.0), r"tilt: expected an angle in \(-90, 90\) deg, got 95"),
+    (lambda: protocol.desired_pose(1.0, "x"), "tilt: expected an angle"),
+    (lambda: protocol.desired_pose(1.0, 0.0, "dome"), "scene: expected one of 'plane', 'drape', got 'dome'"),
+    (lambda: protocol.look_at_start(1.0, (np.nan, 0, 1), 0), r"position: expected 3 finite coordinates \(m\)"),
+    (lambda: protocol.look_at_start(1.0, (0, 0), 0), "position: expected 3 finite coordinates"),
+    (lambda: protocol.look_at_start(1.0, (0.2, 0, -1.0), 0), r"position: expected a camera above the plane \(z > 0\)"),
+    (lambda: protocol.look_at_start(1.0, (0.2, 0, 1.0), "a"), "rz: expected a finite angle in degrees, got 'a'"),
+    (lambda: protocol.look_at_start(1.0, (0.2, 0, 1.0), 0, target=(1,)), "target: expected 2 finite coordinates"),
+    (lambda: reach.failure_mode({}), "summary: expected a task summary with 'converged' and 'reason'"),
+    (lambda: reach.run_case("coffee", [0] * 6, nonsense=1), r"config: \['nonsense'\] are not TaskConfig fields"),
+    (lambda: reach.run_case("coffee", [0] * 6, renderer="mujoco"), r"config: \['renderer'\] are set by run_case"),
+])
+def test_the_protocol_helpers_and_run_case_name_a_bad_argument(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()

@@ -61,3 +61,15 @@ def test_figures_from_a_file_mivs_did_not_write_name_it(tmp_path, capsys, name, 
     assert main(["figures", "--from", str(tmp_path / "run"), "--out", str(tmp_path / "figs")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and re.search(match, err[0]), err
+
+
+@pytest.mark.parametrize(("results", "rz0", "match"), [
+    ([], None, "results: no sweep records to plot"), ([{"id": "x"}], None, "results: record 0 is not a sweep record"),
+    ([{"rz0": 0.0, "grid": [0, 0, 0]}], 10.0, r"rz0: no records at 10.0 deg \(they have \[0.0\]\)"),
+    ([{"rz0": 0.0}], None, "results: every record needs its 'grid' position")])
+def test_fig9_names_records_it_cannot_plot(tmp_path, results, rz0, match):
+    from mivs.plots import plot_convergence_domain
+
+    with pytest.raises(ValueError, match=match):
+        plot_convergence_domain(results, tmp_path / "fig9.png", rz0=rz0)
+    assert not (tmp_path / "fig9.png").exists()

@@ -198,6 +198,14 @@ def test_a_law_without_velocity_is_refused():
         servo_loop(lambda pose: np.zeros((4, 4)), None, START, DESIRED)
 
 
+@pytest.mark.parametrize("name", ["move", "cost", "check", "progress"])
+def test_a_loop_callback_that_is_not_a_function_is_refused(name):
+    with pytest.raises(ValueError, match=f"{name}: expected a function, got 3"):
+        servo_loop(lambda pose: np.zeros((4, 4)), ConstantLaw([0.0] * 6), START, DESIRED, **{name: 3})
+    with pytest.raises(ValueError, match="render: expected a function, got 'render'"):
+        servo_loop("render", ConstantLaw([0.0] * 6), START, DESIRED)
+
+
 def test_a_bad_start_or_desired_pose_is_refused():
     with pytest.raises(ValueError, match="w_T_c0: expected a finite 4x4 pose"):
         servo_loop(lambda pose: np.zeros((4, 4)), ConstantLaw([0.0] * 6), np.full((4, 4), np.nan), DESIRED)

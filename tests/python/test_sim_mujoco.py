@@ -53,6 +53,15 @@ def test_the_gantry_names_a_bad_pose_or_twist(gantry):
         gantry.apply_twist([np.nan, 0, 0, 0, 0, 0], 0.04)
     with pytest.raises(ValueError, match="dt: expected a finite value > 0"):
         gantry.apply_twist(np.zeros(6), -1.0)
+    with pytest.raises(ValueError, match="w_T_c: expected a rigid 4x4 pose"):
+        gantry.set_pose(np.diag([2.0, 2.0, 2.0, 1.0]))
+    for substeps in (0, 2.5):
+        with pytest.raises(ValueError, match=f"substeps: expected a positive integer, got {substeps}"):
+            gantry.apply_twist(np.ones(6), 0.04, substeps=substeps)
+    with pytest.raises(ValueError, match="damping: expected a finite value >= 0, got nan"):
+        gantry.apply_twist(np.ones(6), 0.04, damping=np.nan)
+    with pytest.raises(ValueError, match=r"dt: expected a finite time >= 0 \(s\), got -0.1"):
+        gantry.advance(-0.1)
     assert np.array_equal(gantry.joints(), before)  # nothing moved
 
 

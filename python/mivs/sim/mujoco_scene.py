@@ -22,7 +22,17 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # read once, when mujoco is imported
 
 import numpy as np  # noqa: E402
 
-from .._validate import as_choice, as_image, as_image_size, as_pose, as_positive, as_seed, as_vector6  # noqa: E402
+from .._validate import (  # noqa: E402
+    as_choice,
+    as_count,
+    as_image,
+    as_image_size,
+    as_pose,
+    as_positive,
+    as_seed,
+    as_vector6,
+    is_real,
+)
 from ..camera import CameraIntrinsics  # noqa: E402
 from .common import NOISE_SIGMA, PERTURBATIONS, SCENES  # noqa: E402
 from .mjcf import _LAMP_HEIGHT, _lamp_position, _png, _scene_xml, drape_heights  # noqa: E402
@@ -167,7 +177,9 @@ class GantryScene:
         """
         m, d = self.model, self.data
         v = as_vector6(v, "v", "(vx, vy, vz, wx, wy, wz)")
-        h = as_positive(dt, "dt") / substeps
+        h = as_positive(dt, "dt") / as_count(substeps, "substeps")
+        if not (is_real(damping) and damping >= 0.0):
+            raise ValueError(f"damping: expected a finite value >= 0, got {damping!r}")
         qvel = np.zeros(m.nv)
         for _ in range(substeps):
             r = d.cam_xmat[self._cam].reshape(3, 3) @ S_CV
@@ -195,6 +207,8 @@ class GantryScene:
 
     def advance(self, dt: float) -> None:
         """Moves the perturbation forward by dt seconds of task time."""
+        if not (is_real(dt) and dt >= 0.0):
+            raise ValueError(f"dt: expected a finite time >= 0 (s), got {dt!r}")
         if self._task_time is not None:
             self._task_time += dt
             self._place_perturbation()
