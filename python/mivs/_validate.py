@@ -77,10 +77,11 @@ def is_whole(value) -> bool:
     return is_real(value) and float(value).is_integer()
 
 
-def as_count(value, name: str) -> int:
-    """An integer >= 1 (a number of iterations, calls, ...)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
-        raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+def as_count(value, name: str, low: int = 1) -> int:
+    """An integer >= ``low`` (a number of iterations, calls, ...)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
+        what = "a positive integer" if low == 1 else f"an integer >= {low}"
+        raise ValueError(f"{name}: expected {what}, got {value!r}")
     return int(value)
 
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import math
-import numbers
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -91,15 +90,16 @@ class SweepConfig:
             raise ValueError(f"rz: expected distinct angles, got {self.rz}")
         for name in ("extent_xy", "extent_z"):
             as_positive(getattr(self, name), name)
+        if (low := desired_pose(DESIRED_DISTANCE, self.tilt, self.scene)[2, 3] - float(self.extent_z)) <= 0.0:
+            raise ValueError(f"extent_z: the grid's lowest cameras would be at {low:.3f} m, not above the plane")
         as_seed(self.seed)
         if not is_whole(self.grid) or not 1 <= self.grid <= 101:
             raise ValueError(f"grid: expected 1 to 101 points per axis, got {self.grid}")
         for name in ("max_iter", "sample"):
             if getattr(self, name) is not None:
                 as_count(getattr(self, name), name)
-        stall = self.stall_window
-        if stall is not None and (isinstance(stall, bool) or not isinstance(stall, numbers.Integral) or stall < 0):
-            raise ValueError(f"stall_window: expected an integer >= 0 (0: no stall rule), got {stall!r}")
+        if self.stall_window is not None:
+            as_count(self.stall_window, "stall_window", low=0)  # 0: no stall rule
         if self.size is not None and min(as_image_size(self.size)) < 8:
             raise ValueError(f"size: expected WxH with W, H >= 8, e.g. 320x240, got {self.size!r}")
         check_fields(self.extra, "extra", taken={*_sweep_fields(self), "start"})

@@ -46,6 +46,7 @@ def test_a_grid_size_that_is_not_a_whole_number_is_named(grid):
     (dict(size=(4, 3)), "size: expected WxH with W, H >= 8"), (dict(max_iter=True), "max_iter: expected a positive"),
     (dict(max_iter=0), "max_iter"), (dict(sample=2.5), "sample: expected a positive integer"),
     (dict(stall_window=-1), r"stall_window: expected an integer >= 0"), (dict(stall_window="100"), "stall_window"),
+    (dict(extent_z=1.2), r"extent_z: the grid's lowest cameras would be at -0.045 m, not above the plane"),
     (dict(extent_xy=-1.0), "extent_xy: expected a finite value > 0"), (dict(extent_z=float("inf")), "extent_z"),
     (dict(seed=-1, sample=3), "seed: expected an integer >= 0")])
 def test_a_bad_grid_setting_is_named_and_every_task_has_its_own_id(setting, message):
