@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import math
 import numbers
 
 import numpy as np
 
 from . import _core
+from ._numbers import is_real, is_whole  # noqa: F401 - is_real: imported from here by the other modules
 from .camera import CameraIntrinsics
 
 MAX_INTENSITY = 255.0
@@ -65,16 +65,6 @@ def as_bins(bins) -> int:
     if not MIN_BINS <= int(bins) <= MAX_BINS:
         raise ValueError(f"bins: expected an integer in [{MIN_BINS}, {MAX_BINS}], got {bins}")
     return int(bins)
-
-
-def is_real(value) -> bool:
-    """A finite real number (90 or 90.5; not True, NaN, inf or '90')."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def is_whole(value) -> bool:
-    """A real number without a fractional part (90 or 90.0; not True, NaN, inf or '90')."""
-    return is_real(value) and float(value).is_integer()
 
 
 def as_count(value, name: str, low: int = 1) -> int:

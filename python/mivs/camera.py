@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 
 import numpy as np
+
+from ._numbers import is_whole
 
 __all__ = ["CameraIntrinsics"]
 
@@ -69,8 +70,7 @@ class CameraIntrinsics:
         if not 0.0 < fovy < 180.0:
             raise ValueError(f"fovy_deg: expected a value in (0, 180), got {fovy_deg!r}")
         for name, n in (("width", width), ("height", height)):
-            if (isinstance(n, bool) or not isinstance(n, numbers.Real) or not math.isfinite(n)
-                    or not float(n).is_integer() or n < 1):
+            if not is_whole(n) or n < 1:
                 raise ValueError(f"{name}: expected a whole number of pixels >= 1, got {n!r}")
         f = 0.5 * int(height) / math.tan(math.radians(fovy) / 2.0)
         return cls(f, f, (int(width) - 1) / 2.0, (int(height) - 1) / 2.0)
