@@ -66,19 +66,33 @@ def look_at_start(distance, position, rz_deg, target=(0.0, 0.0), w_T_cd=None) ->
         raise ValueError(f"position: expected a camera above the plane (z > 0), got {c.tolist()}")
     if not is_real(rz_deg):
         raise ValueError(f"rz: expected a finite angle in degrees, got {rz_deg!r}")
-    z = np.array([*_point(target, 2, "target"), 0.0]) - c
+    aim = _point(target, 2, "target")
+    cd_T_w = np.linalg.inv(fronto_parallel_pose(distance) if w_T_cd is None else w_T_cd)
+    return start_offset(cd_T_w, c, rz_deg, aim)
+
+
+def start_offset(cd_T_w: np.ndarray, c: np.ndarray, rz_deg: float, aim: np.ndarray) -> tuple[float, ...]:
+    """``look_at_start`` without its checks, the desired pose inverted by the caller
+    (``grid_tasks`` makes tens of thousands of starts of one desired pose)."""
+    z = np.array([aim[0], aim[1], 0.0]) - c
     z /= np.linalg.norm(z)
-    x = np.cross([0.0, -1.0, 0.0], z)  # not zero: z points down
+    x = _cross((0.0, -1.0, 0.0), z.tolist())  # not zero: z points down
     x /= np.linalg.norm(x)
-    y = np.cross(z, x)
+    y = _cross(z.tolist(), x.tolist())
     a = math.radians(rz_deg)
     rz = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
     w_T_c = np.eye(4)
     w_T_c[:3, :3] = np.stack([x, y, z], axis=1) @ rz
     w_T_c[:3, 3] = c
-    cd_T_c = np.linalg.inv(fronto_parallel_pose(distance) if w_T_cd is None else w_T_cd) @ w_T_c
+    cd_T_c = cd_T_w @ w_T_c
     rvec = cv2.Rodrigues(cd_T_c[:3, :3])[0].ravel()
     return tuple(float(v) for v in np.concatenate([cd_T_c[:3, 3], np.degrees(rvec)]))
+
+
+def _cross(a, b) -> np.ndarray:
+    """a x b of two 3-vectors, the products and differences of ``np.cross`` in its order
+    (the same bits), without its per-call axis handling (~10x the arithmetic's time)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def _point(values, n: int, name: str) -> np.ndarray:

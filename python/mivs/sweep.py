@@ -24,7 +24,7 @@ import numpy as np
 
 from . import laws
 from ._validate import as_count, as_image_size, as_positive, as_seed, is_whole
-from .protocol import desired_pose, look_at_start, view_centre
+from .protocol import desired_pose, start_offset, view_centre
 from .table import (  # noqa: F401 - the sweep's records and tables, published here first
     LOOSE,
     PAPER_TABLE_I,
@@ -164,7 +164,7 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
     xs = np.linspace(-cfg.extent_xy, cfg.extent_xy, n) if n > 1 else np.zeros(1)
     zs = np.linspace(-cfg.extent_z, cfg.extent_z, n) if n > 1 else np.zeros(1)
     w_T_cd = desired_pose(DESIRED_DISTANCE, cfg.tilt, cfg.scene)
-    target = view_centre(w_T_cd)
+    cd_T_w, aim = np.linalg.inv(w_T_cd), np.array(view_centre(w_T_cd))
     keep = set(sample_indices(n ** 3, cfg.sample, cfg.seed))
     tasks = []
     for rz in cfg.rz:
@@ -178,8 +178,7 @@ def grid_tasks(cfg: SweepConfig) -> list[dict]:
                     if abs(x) < 1e-12 and abs(y) < 1e-12 and cfg.tilt == 0.0:
                         start = (0.0, 0.0, -z, 0.0, 0.0, float(rz))  # on the axis: no look-at needed
                     else:
-                        start = look_at_start(DESIRED_DISTANCE, (x, y, height), float(rz), target=target,
-                                              w_T_cd=w_T_cd)
+                        start = start_offset(cd_T_w, np.array([x, y, height]), float(rz), aim)
                     tasks.append({"id": tid, "rz0": float(rz), "grid": [float(x), float(y), float(z)],
                                   "start": list(start)})
     return tasks

@@ -32,6 +32,23 @@ def test_grid_follows_the_paper_protocol():
     assert np.linalg.norm(side["start"][3:]) == pytest.approx(60.0, abs=0.1)
 
 
+def test_grid_starts_are_look_at_start_to_the_bit():
+    """grid_tasks builds its starts without look_at_start's checks and inverts the desired
+    pose once; the starts must be those of the public function, bit for bit."""
+    from mivs.protocol import _cross, desired_pose, look_at_start, view_centre
+
+    cfg = SweepConfig(grid=3, rz=(0, 35), tilt=20.0)
+    d = sweep.DESIRED_DISTANCE
+    w_T_cd = desired_pose(d, 20.0)
+    for t in grid_tasks(cfg):
+        x, y, z = t["grid"]
+        expected = look_at_start(d, (x, y, w_T_cd[2, 3] + z), t["rz0"], target=view_centre(w_T_cd), w_T_cd=w_T_cd)
+        assert t["start"] == list(expected)
+    rng = np.random.default_rng(0)
+    for a, b in rng.normal(size=(200, 2, 3)) * np.array([[1.0], [1e-8]]):
+        assert _cross(a, b).tobytes() == np.cross(a, b).tobytes()
+
+
 @pytest.mark.parametrize("grid", ["5", float("nan"), 2.5, True])
 def test_a_grid_size_that_is_not_a_whole_number_is_named(grid):
     with pytest.raises(ValueError, match="grid: expected 1 to 101 points per axis"):
