@@ -2,7 +2,7 @@
 
     python benchmarks/full_grid.py [--hours 2] [--workers 2] [--out full-grid]
 
-The 21^3 x 6 = 55,566 tasks are about 27 worker-hours on the project's machines
+The 21^3 x 6 = 55,566 tasks took 25.2 worker-hours on the project's machines
 (docs/performance.md), more than one sitting, so the run is kept in parts, in
 benchmarks/results/sweep_mi_grid21_160x120/part-NN.jsonl.gz. This script carries it on:
 

@@ -9,7 +9,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
-from mivs.sweep import SweepConfig, grid_tasks, run_order
+from mivs.sweep import STRICT, SweepConfig, grid_tasks, meets, run_order
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 import full_grid  # noqa: E402
@@ -116,3 +116,23 @@ def test_the_recheck_reruns_the_first_tasks_of_the_run_order_and_names_each_chan
     assert f"{grid3[7]['id']}: at rest within tolerance -> iteration limit" in out
     with pytest.raises(SystemExit, match="hold the first 3 tasks of the run order, not 4"):
         sweep_recheck.main([str(records), "--first", "4", "--grid", "3", "--sample", "0"])
+
+
+def test_the_recorded_whole_grid_is_complete_and_gives_the_readme_row():
+    """The committed parts hold every task of the 21-point grid once, with the starts that
+    grid_tasks makes today, and their Table I is the README's whole-grid row."""
+    root = Path(__file__).resolve().parents[2]
+    parts = sorted((root / "benchmarks" / "results" / "sweep_mi_grid21_160x120").glob("part-*.jsonl.gz"))
+    records = table_i_records.load_parts(parts)
+    tasks = {t["id"]: t for t in grid_tasks(SweepConfig(grid=21))}
+    assert records.keys() == tasks.keys()
+    assert all(r["start"] == tasks[tid]["start"] for tid, r in records.items())
+    lines = (root / "README.md").read_text().splitlines()
+    row = next(line for line in lines if line.startswith("| `mi`, the whole grid"))
+    documented = [float(cell.strip(" *%")) for cell in row.split("|")[2:-1]]
+    rates = []
+    for rz in (0.0, 10.0, 20.0, 30.0, 40.0, 50.0):
+        at = [r for r in records.values() if r["rz0"] == rz]
+        assert len(at) == 9261
+        rates.append(round(100.0 * sum(meets(r, STRICT) for r in at) / len(at), 1))
+    assert rates == documented
