@@ -145,6 +145,7 @@ def plot_convergence_domain(results, path, rz0=None) -> Path:
     pts = np.array([r["grid"] for r in rs], dtype=float)
     ok = np.array([meets(r, STRICT) for r in rs])
     fig = plt.figure(figsize=(14, 3.8), constrained_layout=True)
+    fig.get_layout_engine().set(wspace=0.08)  # the 3-D panel's z label lies outside its box
     ax = fig.add_subplot(1, 4, 1, projection="3d")
     hull = convergence_hull(pts[ok])
     title = f"rz0 = {rz0:.0f} deg"
