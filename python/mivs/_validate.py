@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
@@ -113,11 +114,16 @@ def as_pose(t, name: str) -> np.ndarray:
         raise ValueError(f"{name}: expected a 4x4 pose, got {t!r}") from None
     if out.shape != (4, 4):
         raise ValueError(f"{name}: expected a 4x4 pose, got shape {out.shape}")
-    if not np.isfinite(out).all():
+    # in Python floats: a pose is checked at every render, and numpy's per-call overhead was
+    # three times this arithmetic
+    (a, b, c, _), (d, e, f, _), (g, h, i, _), last = rows = out.tolist()
+    if not all(math.isfinite(x) for row in rows for x in row):
         raise ValueError(f"{name}: expected a finite 4x4 pose, got non-finite values")
-    r = out[:3, :3]
-    off = max(np.abs(r.T @ r - np.eye(3)).max(), np.abs(out[3] - (0.0, 0.0, 0.0, 1.0)).max())
-    if off > POSE_TOLERANCE or np.linalg.det(r) < 0.0:
+    gram = (a * a + d * d + g * g - 1.0, b * b + e * e + h * h - 1.0, c * c + f * f + i * i - 1.0,
+            a * b + d * e + g * h, a * c + d * f + g * i, b * c + e * f + h * i)  # R^T R - I
+    off = max(*(abs(x) for x in gram), abs(last[0]), abs(last[1]), abs(last[2]), abs(last[3] - 1.0))
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if off > POSE_TOLERANCE or det < 0.0:
         raise ValueError(f"{name}: expected a rigid 4x4 pose (an orthonormal rotation with determinant +1, "
                          f"last row 0 0 0 1, to {POSE_TOLERANCE:g}), got one {off:.2g} off")
     return out

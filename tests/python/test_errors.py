@@ -229,6 +229,34 @@ def test_a_pose_printed_to_six_digits_is_rigid_enough():
     assert t < 1e-6
 
 
+def test_the_rigidity_check_agrees_with_numpy_on_random_poses():
+    """as_pose's check (in Python floats) against the same test written in numpy, on rigid poses
+    and on poses scaled, sheared, mirrored or with a wrong last row, either side of its tolerance."""
+    from mivs._validate import POSE_TOLERANCE, as_pose
+
+    rng = np.random.default_rng(3)
+    for k in range(300):
+        t = mivs.pose_from_offset(np.eye(4), np.concatenate([rng.normal(size=3), rng.uniform(-180, 180, 3)]))
+        kind = k % 5
+        size = POSE_TOLERANCE * (0.1 if k % 2 else 10.0)
+        if kind == 1:
+            t[:3, :3] *= 1.0 + size
+        elif kind == 2:
+            t[0, 1] += size
+        elif kind == 3:
+            t[:3, 2] *= -1.0
+        elif kind == 4:
+            t[3, rng.integers(4)] += size
+        r = t[:3, :3]
+        off = max(np.abs(r.T @ r - np.eye(3)).max(), np.abs(t[3] - (0.0, 0.0, 0.0, 1.0)).max())
+        rigid = off <= POSE_TOLERANCE and np.linalg.det(r) > 0.0
+        if rigid:
+            assert as_pose(t, "w_T_c").tobytes() == t.tobytes()
+        else:
+            with pytest.raises(ValueError, match="w_T_c: expected a rigid 4x4 pose"):
+                as_pose(t, "w_T_c")
+
+
 def test_the_planar_scene_names_a_bad_size_or_pose():
     from mivs.sim import PlanarScene
 
