@@ -158,9 +158,7 @@ def completed_prefix(results_by_id: dict, tasks: list[dict], seed: int) -> list[
 def grid_tasks(cfg: SweepConfig) -> list[dict]:
     """Every task of the sweep: id, grid offsets (m), rz0 (deg), start offset; with
     ``cfg.sample``, the seeded sample of the grid's starts at each rz0."""
-    n = int(cfg.grid)
-    if n < 1:
-        raise ValueError(f"grid: expected >= 1 points per axis, got {cfg.grid}")
+    n = int(cfg.validate().grid)  # a ValueError naming a bad setting (start_offset checks no camera)
     xs = np.linspace(-cfg.extent_xy, cfg.extent_xy, n) if n > 1 else np.zeros(1)
     zs = np.linspace(-cfg.extent_z, cfg.extent_z, n) if n > 1 else np.zeros(1)
     w_T_cd = desired_pose(DESIRED_DISTANCE, cfg.tilt, cfg.scene)

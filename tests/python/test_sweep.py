@@ -71,8 +71,10 @@ def test_a_bad_grid_setting_is_named_and_every_task_has_its_own_id(setting, mess
     if message:
         with pytest.raises(ValueError, match=message):
             cfg.validate()
+        with pytest.raises(ValueError, match=message):
+            grid_tasks(cfg)  # not only through run_sweep, which validates first
         return
-    ids = [t["id"] for t in grid_tasks(cfg.validate())]
+    ids = [t["id"] for t in grid_tasks(cfg)]
     assert len(set(ids)) == len(ids) == 16 and ids[0] == "rz10.5_0_0_0" and ids[8] == "rz10.7_0_0_0"
 
 
