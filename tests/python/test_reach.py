@@ -180,7 +180,7 @@ def test_a_filled_ball_of_1_m_holds_a_tenth_of_the_grid():
     points within 1 m of the goal are 10.9 % of the 9261."""
     tasks = grid_tasks(SweepConfig(grid=21, rz=(0,)))
     near = [t for t in tasks if np.linalg.norm(t["grid"]) <= 1.0 + 1e-9]
-    assert len(tasks) == 9261 and round(100 * len(near) / len(tasks), 1) == 10.9
+    assert len(tasks) == 9261 and len(near) == 1013 and round(100 * len(near) / len(tasks), 1) == 10.9
     done = {"iterations": 1, "initial_error_t_m": 1.0, "path_length_m": 1.0, "geodesic_integral_m2": 0.1}
     records = [{**t, **done, "final_error_t_m": 0.0, "final_error_r_deg": 0.0} for t in near]
     records += [{**t, **done, "final_error_t_m": 1.0, "final_error_r_deg": 9.0} for t in tasks
