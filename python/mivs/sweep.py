@@ -277,11 +277,11 @@ def compare_sweeps(a: list[dict], b: list[dict]) -> dict:
 def run_sweep(cfg: SweepConfig, out_dir, *, workers: int = 1, backend: str = "local", address=None,
               progress=None) -> dict:
     """Runs (or resumes) a sweep; returns {"results": [...], "table": [...], "bad_lines": [...]}."""
-    cfg.validate()
     if backend not in ("local", "ray"):
         raise ValueError(f"backend: expected 'local' or 'ray', got {backend!r}")
     if int(workers) < 1:
         raise ValueError(f"workers: expected >= 1, got {workers}")
+    tasks = grid_tasks(cfg)  # validates cfg first: nothing is written for a bad one
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -289,7 +289,6 @@ def run_sweep(cfg: SweepConfig, out_dir, *, workers: int = 1, backend: str = "lo
         raise ValueError(f"out_dir: cannot make the folder {out}: a file is in the way") from None
     (out / "sweep.json").write_text(json.dumps(asdict(cfg), indent=2) + "\n")
     path = out / "results.jsonl"
-    tasks = grid_tasks(cfg)
     done, bad = load_results(path)
     if bad:  # rewrite the file with its good records only
         path.write_text("".join(json.dumps(done[t["id"]]) + "\n" for t in tasks if t["id"] in done))
