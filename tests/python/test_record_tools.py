@@ -136,3 +136,24 @@ def test_the_recorded_whole_grid_is_complete_and_gives_the_readme_row():
         assert len(at) == 9261
         rates.append(round(100.0 * sum(meets(r, STRICT) for r in at) / len(at), 1))
     assert rates == documented
+
+
+@pytest.mark.parametrize("method", ["mi", "mi-global"])
+def test_the_recorded_table_i_samples_are_complete_and_give_the_readme_rows(method):
+    """The committed records of the 320x240 Table I sample (400 seeded starts per rz0) hold
+    each of its tasks once, with the starts grid_tasks makes today, and give the README's row."""
+    root = Path(__file__).resolve().parents[2]
+    path = root / "benchmarks" / "results" / f"sweep_{method}_grid21_sample400_seed0.jsonl.gz"
+    records = table_i_records.load_parts([path])
+    tasks = {t["id"]: t for t in grid_tasks(SweepConfig(grid=21, sample=400, seed=0))}
+    assert records.keys() == tasks.keys()
+    assert all(r["start"] == tasks[tid]["start"] for tid, r in records.items())
+    lines = (root / "README.md").read_text().splitlines()
+    row = next(line for line in lines if line.startswith(f"| `{method}` (400 starts each)"))
+    documented = [float(cell.strip(" *%")) for cell in row.split("|")[2:-1]]
+    rates = []
+    for rz in (0.0, 10.0, 20.0, 30.0, 40.0, 50.0):
+        at = [r for r in records.values() if r["rz0"] == rz]
+        assert len(at) == 400
+        rates.append(float(f"{100.0 * sum(meets(r, STRICT) for r in at) / len(at):.1f}"))
+    assert rates == documented
