@@ -8,7 +8,7 @@ import numbers
 import numpy as np
 
 from . import _core
-from ._numbers import is_real, is_whole  # noqa: F401 - is_real: imported from here by the other modules
+from ._numbers import is_whole
 from .camera import CameraIntrinsics
 
 MAX_INTENSITY = 255.0

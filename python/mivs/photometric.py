@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import _core
-from ._validate import as_camera, as_choice, as_depth, as_flag, as_image, as_mask, as_positive, is_whole, same_shape
+from ._numbers import is_whole
+from ._validate import as_camera, as_choice, as_depth, as_flag, as_image, as_mask, as_positive, same_shape
 from .camera import CameraIntrinsics
 from .information import prefilter as _prefilter
 

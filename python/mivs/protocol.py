@@ -13,7 +13,8 @@ import math
 import cv2
 import numpy as np
 
-from ._validate import as_choice, is_real
+from ._numbers import is_real
+from ._validate import as_choice
 from .geometry import pose_from_offset
 from .sim.common import DRAPE_RELIEF, SCENES
 from .sim.planar import fronto_parallel_pose

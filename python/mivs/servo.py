@@ -14,7 +14,8 @@ from enum import Enum
 
 import numpy as np
 
-from ._validate import as_count, as_flag, as_pose, as_positive, is_whole
+from ._numbers import is_whole
+from ._validate import as_count, as_flag, as_pose, as_positive
 from .geometry import _expm, _pose_error
 
 __all__ = ["Safety", "ServoResult", "Status", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]

@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from . import laws
-from ._validate import as_count, as_image_size, as_positive, as_seed, is_whole
+from ._numbers import is_whole
+from ._validate import as_count, as_image_size, as_positive, as_seed
 from .protocol import desired_pose, start_offset, view_centre
 from .table import (  # noqa: F401 - the sweep's records and tables, published here first
     LOOSE,

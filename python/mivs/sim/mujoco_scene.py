@@ -22,6 +22,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # read once, when mujoco is imported
 
 import numpy as np  # noqa: E402
 
+from .._numbers import is_real  # noqa: E402
 from .._validate import (  # noqa: E402
     as_choice,
     as_count,
@@ -31,7 +32,6 @@ from .._validate import (  # noqa: E402
     as_positive,
     as_seed,
     as_vector6,
-    is_real,
 )
 from ..camera import CameraIntrinsics  # noqa: E402
 from .common import NOISE_SIGMA, PERTURBATIONS, SCENES  # noqa: E402
