@@ -2,6 +2,7 @@
 
     python benchmarks/bench_ray.py [--tasks 24] [--seed 0] [--protocol fast] [--minutes 10]
                                    [--records benchmarks/results/sweep_mi_grid21_sample400_seed0.jsonl.gz]
+    python benchmarks/bench_ray.py --records benchmarks/results/sweep_mi_grid21_160x120/*.jsonl.gz
 
 Runs the same seeded sample of the full 21 x 21 x 21 x 6 grid's tasks (the run order of
 ``mivs sweep``, so a uniform sample at every rz0) with ``run_sweep`` on 1 and 2 local
@@ -15,6 +16,8 @@ a sample, labelled as such; the tasks are independent, so nothing but the queue 
 longest task bounds the scaling. ``--records`` takes the durations from the records of an
 earlier sweep instead (its ``timing.task_s``, in its run order): the faithful ``paper``
 protocol's tasks take seconds to minutes, too long to run here just for their durations.
+Several files are the parts of one sweep; the parts of the whole grid
+(``benchmarks/full_grid.py``) give every task its own duration, with nothing repeated.
 """
 
 from __future__ import annotations
@@ -77,7 +80,8 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--protocol", default="fast", choices=("fast", "paper"))
     ap.add_argument("--minutes", type=float, default=10.0)
-    ap.add_argument("--records", default=None, help="a sweep's results.jsonl[.gz]: simulate from its durations")
+    ap.add_argument("--records", nargs="+", default=None, metavar="FILE",
+                    help="a sweep's results.jsonl[.gz] (or the parts of one): simulate from its durations")
     args = ap.parse_args(argv)
     cfg = _sample(SweepConfig(grid=21, protocol=args.protocol, seed=args.seed), args.tasks)
     n = len(grid_tasks(cfg))
@@ -97,17 +101,18 @@ def main(argv=None):
     print(f"\nRay's overhead over a local process: {overhead * 1e3:.0f} ms per task")
     source = f"this run's {n} tasks"
     if args.records:
-        records = list(load_parts([args.records]).values())
-        source = f"{len(records)} records of {args.records}"
+        records = list(load_parts(args.records).values())
+        files = args.records[0] if len(args.records) == 1 else f"{len(args.records)} files, {args.records[0]} ..."
+        source = f"{len(records)} records of {files}"
     # the order a sweep hands its tasks out, with each task's own duration
     by_id = {r["id"]: r["timing"]["task_s"] for r in records if "timing" in r}
     sample = SweepConfig(grid=21, seed=args.seed)
     durations = np.array([by_id[t["id"]] for t in run_order(grid_tasks(sample), sample.seed) if t["id"] in by_id])
     print(f"durations from {source}: {durations.mean():.2f} s of work per task (one worker), "
           f"longest {durations.max():.1f} s")
-    reps = int(np.ceil(FULL_GRID_TASKS / n))
-    full = np.tile(durations, reps)[:FULL_GRID_TASKS]
-    print(f"full grid ({FULL_GRID_TASKS} tasks), simulated from the sample: {full.sum() / 3600:.0f} worker-hours")
+    full = np.resize(durations, FULL_GRID_TASKS)  # the sample repeated, in order, to the grid's size
+    of = "its own durations" if len(durations) == FULL_GRID_TASKS else "the sample"
+    print(f"full grid ({FULL_GRID_TASKS} tasks), simulated from {of}: {full.sum() / 3600:.1f} worker-hours")
     for w in (2, 16, 64, 256, 1024):
         print(f"  {w:5d} workers: {simulate(full, w, overhead) / 3600:.2f} h")
     lo, hi = 1, 1 << 16
