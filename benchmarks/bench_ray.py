@@ -74,6 +74,23 @@ def simulate(durations: np.ndarray, workers: int, overhead_s: float) -> float:
     return end
 
 
+def smallest_cluster(durations: np.ndarray, budget_s: float, overhead_s: float, most: int = 1 << 16) -> int | None:
+    """The fewest workers (at most ``most``) whose simulated wall time is within ``budget_s``,
+    by bisection on the count, which takes the wall time to fall as workers are added (list
+    scheduling of independent tasks; not a theorem, so main() checks one fewer does not fit).
+    None when ``most`` workers do not fit either (a task longer than the budget)."""
+    if simulate(durations, most, overhead_s) > budget_s:
+        return None
+    lo, hi = 1, most
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if simulate(durations, mid, overhead_s) <= budget_s:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", type=int, default=24, help="tasks of the sample (a multiple of 6)")
@@ -115,14 +132,12 @@ def main(argv=None):
     print(f"full grid ({FULL_GRID_TASKS} tasks), simulated from {of}: {full.sum() / 3600:.1f} worker-hours")
     for w in (2, 16, 64, 256, 1024):
         print(f"  {w:5d} workers: {simulate(full, w, overhead) / 3600:.2f} h")
-    lo, hi = 1, 1 << 16
-    while lo < hi:  # the smallest cluster within the budget (the wall time falls with the workers)
-        mid = (lo + hi) // 2
-        if simulate(full, mid, overhead) <= 60 * args.minutes:
-            hi = mid
-        else:
-            lo = mid + 1
-    print(f"smallest cluster that runs the full grid within {args.minutes:g} min (simulated): {lo} workers")
+    w = smallest_cluster(full, 60 * args.minutes, overhead)
+    if w is None:
+        print(f"no cluster runs the full grid within {args.minutes:g} min: its longest task takes longer")
+        return
+    assert w == 1 or simulate(full, w - 1, overhead) > 60 * args.minutes
+    print(f"smallest cluster that runs the full grid within {args.minutes:g} min (simulated): {w} workers")
 
 
 if __name__ == "__main__":

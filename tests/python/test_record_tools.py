@@ -157,3 +157,18 @@ def test_the_recorded_table_i_samples_are_complete_and_give_the_readme_rows(meth
         assert len(at) == 400
         rates.append(float(f"{100.0 * sum(meets(r, STRICT) for r in at) / len(at):.1f}"))
     assert rates == documented
+
+
+def test_the_cluster_simulation_hands_tasks_to_the_first_free_worker():
+    """bench_ray's simulation behind the cluster sizes of docs/performance.md."""
+    import bench_ray
+    import numpy as np
+
+    assert bench_ray.simulate(np.ones(4), 2, 0.0) == 2.0
+    assert bench_ray.simulate(np.array([5.0, 1.0, 1.0, 1.0]), 2, 0.0) == 5.0  # the long task bounds it
+    assert bench_ray.simulate(np.array([1.0, 1.0, 5.0]), 2, 0.0) == 6.0  # handed out in order
+    assert bench_ray.simulate(np.ones(4), 2, 0.5) == 3.0  # the overhead per task
+    durations = np.random.default_rng(0).exponential(2.0, 500)
+    w = bench_ray.smallest_cluster(durations, 60.0, 0.0)
+    assert bench_ray.simulate(durations, w, 0.0) <= 60.0 < bench_ray.simulate(durations, w - 1, 0.0)
+    assert bench_ray.smallest_cluster(np.array([70.0]), 60.0, 0.0) is None  # a task longer than the budget
