@@ -2,6 +2,7 @@
 
     python benchmarks/reach.py [--methods mi mi:printed ssd ssd:printed mi-adapt mi-hybrid]
         [--set tuning|held-out|all] [--max-iter 1500] [--workers 2] [--out reach-out]
+        [--against benchmarks/results/reach.jsonl.gz]
 
 Textures (grey, 2.4 m wide on the plane, planar renderer): the package's own, the images
 bundled in scikit-image's wheel (``pip install scikit-image``) and three from
@@ -14,6 +15,8 @@ are ``mivs.reach.REACH_STARTS``. A method ``NAME:printed`` runs NAME with
 ``sigmas=(1.0,)``, ``debias_coarse=True``), the ablation of docs/results.md. Writes OUT/results.jsonl (one case a line),
 OUT/reach.md (per method and set: loose and strict %, per texture and failure mode),
 OUT/reach.json and OUT/reach_map.png (the success map, texture x start, per method).
+``--against FILE``: an earlier run's records, compared case by case with this run's (the way
+to check that a change, or other library versions, moved no outcome of the benchmark).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse
 import ast
 import dataclasses
+import gzip
 import json
 import platform
 import time
@@ -179,6 +183,40 @@ def success_map(records, methods, textures, path) -> None:
     plt.close(fig)
 
 
+def read_records(path) -> list[dict]:
+    """The records of a run's results.jsonl (or .jsonl.gz)."""
+    path = Path(path)
+    text = gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz" else path.read_text()
+    return [json.loads(line) for line in text.splitlines() if line.strip()]
+
+
+def _case_key(record: dict) -> tuple:
+    return record["method"], record["texture"], record["start"]
+
+
+def _ending(record: dict) -> tuple:
+    """How a case ended: strict and loose outcome, failure mode, stop reason."""
+    return record["strict"], record["converged"], record["mode"], record["reason"]
+
+
+def compare_runs(records: list[dict], earlier: list[dict]) -> list[str]:
+    """Case by case, on the cases in both: how many end the same way (_ending) and after
+    as many iterations; then each case that does not end the same way."""
+    before = {_case_key(r): r for r in earlier}
+    both = [(r, before[_case_key(r)]) for r in records if _case_key(r) in before]
+    if not both:
+        return ["against: no case in both"]
+    same = sum(_ending(a) == _ending(b) for a, b in both)
+    iterations = sum(a["iterations"] == b["iterations"] for a, b in both)
+    lines = [f"against: {len(both)} cases in both; the same ending on {same}, "
+             f"the same iteration count on {iterations}"]
+    for a, b in both:
+        if _ending(a) != _ending(b):
+            lines.append(f"  {a['method']} {a['texture']} {a['start']}: {b['mode']} ({b['reason']}) before, "
+                         f"{a['mode']} ({a['reason']}) now")
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--methods", nargs="+", default=["mi", "mi:printed", "ssd", "ssd:printed"])
@@ -187,7 +225,9 @@ def main(argv=None):
     ap.add_argument("--max-iter", type=int, default=1500)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", default="reach-out")
+    ap.add_argument("--against", default=None, metavar="FILE", help="an earlier run's results.jsonl[.gz]")
     args = ap.parse_args(argv)
+    earlier = read_records(args.against) if args.against else None  # fail early on a bad file
     for spec in args.methods:
         parse_method(spec)
     textures = list({"tuning": TUNING, "held-out": HELD_OUT, "all": TUNING + HELD_OUT}[args.set])
@@ -225,6 +265,8 @@ def main(argv=None):
     success_map(records, args.methods, textures, out / "reach_map.png")
     print(md, end="")
     print(f"outputs in {out}/ (results.jsonl, reach.md, reach.json, reach_map.png)")
+    if earlier is not None:
+        print("\n".join(compare_runs(records, earlier)))
 
 
 if __name__ == "__main__":

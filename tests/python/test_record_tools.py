@@ -172,3 +172,23 @@ def test_the_cluster_simulation_hands_tasks_to_the_first_free_worker():
     w = bench_ray.smallest_cluster(durations, 60.0, 0.0)
     assert bench_ray.simulate(durations, w, 0.0) <= 60.0 < bench_ray.simulate(durations, w - 1, 0.0)
     assert bench_ray.smallest_cluster(np.array([70.0]), 60.0, 0.0) is None  # a task longer than the budget
+
+
+def test_the_reach_benchmark_compares_a_run_with_earlier_records_case_by_case(tmp_path):
+    import reach
+
+    def case(texture, start, mode="converged", iterations=50):
+        ok = mode == "converged"
+        return {"method": "mi", "texture": texture, "start": start, "strict": ok, "converged": ok, "mode": mode,
+                "reason": "at rest within tolerance" if ok else "iteration limit", "iterations": iterations}
+
+    earlier = [case("coffee", "x 0.1"), case("coffee", "x 0.2"), case("brick", "x 0.1")]
+    _write(tmp_path / "r.jsonl.gz", earlier, gz=True)
+    assert reach.read_records(tmp_path / "r.jsonl.gz") == earlier
+    now = [case("coffee", "x 0.1"), case("coffee", "x 0.2", iterations=51),
+           case("brick", "x 0.1", mode="still moving"), case("moon", "x 0.1")]
+    lines = reach.compare_runs(now, earlier)
+    assert lines[0] == "against: 3 cases in both; the same ending on 2, the same iteration count on 2"
+    assert lines[1:] == ["  mi brick x 0.1: converged (at rest within tolerance) before, "
+                         "still moving (iteration limit) now"]
+    assert reach.compare_runs(now, []) == ["against: no case in both"]
