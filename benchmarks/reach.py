@@ -28,7 +28,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse
 import ast
 import dataclasses
-import gzip
 import json
 import platform
 import time
@@ -40,6 +39,7 @@ from pathlib import Path
 import numpy as np
 from mivs.reach import REACH_STARTS, STOP_FIELDS, run_case
 from mivs.sweep import wilson
+from mivs.table import records_text
 from mivs.tasks import TaskConfig
 from mivs.textures import load_image, load_texture
 
@@ -185,9 +185,7 @@ def success_map(records, methods, textures, path) -> None:
 
 def read_records(path) -> list[dict]:
     """The records of a run's results.jsonl (or .jsonl.gz)."""
-    path = Path(path)
-    text = gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz" else path.read_text()
-    return [json.loads(line) for line in text.splitlines() if line.strip()]
+    return [json.loads(line) for line in records_text(path).splitlines() if line.strip()]
 
 
 def _case_key(record: dict) -> tuple:
@@ -241,17 +239,13 @@ def main(argv=None):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "results.jsonl"
-    done = {}
-    if path.exists():
-        for line in path.read_text().splitlines():
-            r = json.loads(line)
-            done[(r["method"], r["texture"], r["start"])] = r
+    done = {_case_key(r): r for r in read_records(path)} if path.exists() else {}
     jobs = [(m, t, s, args.max_iter) for m in args.methods for t in textures for s in REACH_STARTS
             if (m, t, s) not in done]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.workers) as pool, path.open("a") as f:
         for k, rec in enumerate(pool.map(_case, jobs, chunksize=1), 1):
-            done[(rec["method"], rec["texture"], rec["start"])] = rec
+            done[_case_key(rec)] = rec
             f.write(json.dumps(rec) + "\n")
             f.flush()
             if k % 50 == 0 or k == len(jobs):

@@ -28,15 +28,20 @@ STRICT = (1e-3, 0.1)
 LOOSE = (1e-2, 1.0)
 
 
+def records_text(path) -> str:
+    """The text of a records file, gunzipped when its name ends in .gz (as the records kept
+    in benchmarks/results/)."""
+    p = Path(path)
+    return gzip.decompress(p.read_bytes()).decode() if p.suffix == ".gz" else p.read_text()
+
+
 def load_results(path) -> tuple[dict, list[str]]:
     """Good records by id, and a description of each bad line (kept out); ``path`` may be
-    gzip-compressed (a name ending in .gz, as the records kept in benchmarks/results/)."""
+    gzip-compressed (records_text)."""
     good, bad = {}, []
-    p = Path(path)
-    if not p.exists():
+    if not Path(path).exists():
         return good, bad
-    text = gzip.decompress(p.read_bytes()).decode() if p.suffix == ".gz" else p.read_text()
-    for n, line in enumerate(text.splitlines(), 1):
+    for n, line in enumerate(records_text(path).splitlines(), 1):
         if not line.strip():
             continue
         try:
