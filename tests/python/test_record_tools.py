@@ -31,6 +31,17 @@ def _write(path, records, gz=False):
     path.write_bytes(gzip.compress(text.encode())) if gz else path.write_text(text)
 
 
+ROOT = Path(__file__).resolve().parents[2]
+RESULTS = ROOT / "benchmarks" / "results"
+
+
+def _readme_row(prefix: str) -> list[float]:
+    """The six convergence rates (%) of the README's Table I row that starts with ``prefix``."""
+    lines = (ROOT / "README.md").read_text().splitlines()
+    row = next(line for line in lines if line.startswith(prefix))
+    return [float(cell.strip(" *%")) for cell in row.split("|")[2:-1]]
+
+
 @pytest.fixture
 def grid3():
     """The first 3 x 6 tasks of a 3^3 grid's run order (three at each rz0)."""
@@ -118,45 +129,36 @@ def test_the_recheck_reruns_the_first_tasks_of_the_run_order_and_names_each_chan
         sweep_recheck.main([str(records), "--first", "4", "--grid", "3", "--sample", "0"])
 
 
-def test_the_recorded_whole_grid_is_complete_and_gives_the_readme_row():
-    """The committed parts hold every task of the 21-point grid once, with the starts that
-    grid_tasks makes today, and their Table I is the README's whole-grid row."""
-    root = Path(__file__).resolve().parents[2]
-    parts = sorted((root / "benchmarks" / "results" / "sweep_mi_grid21_160x120").glob("part-*.jsonl.gz"))
-    records = table_i_records.load_parts(parts)
-    tasks = {t["id"]: t for t in grid_tasks(SweepConfig(grid=21))}
+def _assert_complete_with_readme_row(records: dict, cfg: SweepConfig, per_rz: int, prefix: str) -> None:
+    """The records hold each task of cfg's sweep once, with the start grid_tasks makes today,
+    per_rz at each rz0, and their strict convergence rates (as table_i_records prints them)
+    are the README row that starts with ``prefix``."""
+    tasks = {t["id"]: t for t in grid_tasks(cfg)}
     assert records.keys() == tasks.keys()
     assert all(r["start"] == tasks[tid]["start"] for tid, r in records.items())
-    lines = (root / "README.md").read_text().splitlines()
-    row = next(line for line in lines if line.startswith("| `mi`, the whole grid"))
-    documented = [float(cell.strip(" *%")) for cell in row.split("|")[2:-1]]
     rates = []
     for rz in (0.0, 10.0, 20.0, 30.0, 40.0, 50.0):
         at = [r for r in records.values() if r["rz0"] == rz]
-        assert len(at) == 9261
-        rates.append(round(100.0 * sum(meets(r, STRICT) for r in at) / len(at), 1))
-    assert rates == documented
+        assert len(at) == per_rz
+        rates.append(float(f"{100.0 * sum(meets(r, STRICT) for r in at) / len(at):.1f}"))
+    assert rates == _readme_row(prefix)
+
+
+def test_the_recorded_whole_grid_is_complete_and_gives_the_readme_row():
+    """The committed parts hold every task of the 21-point grid once, with the starts that
+    grid_tasks makes today, and their Table I is the README's whole-grid row."""
+    parts = sorted((RESULTS / "sweep_mi_grid21_160x120").glob("part-*.jsonl.gz"))
+    _assert_complete_with_readme_row(table_i_records.load_parts(parts), SweepConfig(grid=21), 9261,
+                                     "| `mi`, the whole grid")
 
 
 @pytest.mark.parametrize("method", ["mi", "mi-global"])
 def test_the_recorded_table_i_samples_are_complete_and_give_the_readme_rows(method):
     """The committed records of the 320x240 Table I sample (400 seeded starts per rz0) hold
     each of its tasks once, with the starts grid_tasks makes today, and give the README's row."""
-    root = Path(__file__).resolve().parents[2]
-    path = root / "benchmarks" / "results" / f"sweep_{method}_grid21_sample400_seed0.jsonl.gz"
-    records = table_i_records.load_parts([path])
-    tasks = {t["id"]: t for t in grid_tasks(SweepConfig(grid=21, sample=400, seed=0))}
-    assert records.keys() == tasks.keys()
-    assert all(r["start"] == tasks[tid]["start"] for tid, r in records.items())
-    lines = (root / "README.md").read_text().splitlines()
-    row = next(line for line in lines if line.startswith(f"| `{method}` (400 starts each)"))
-    documented = [float(cell.strip(" *%")) for cell in row.split("|")[2:-1]]
-    rates = []
-    for rz in (0.0, 10.0, 20.0, 30.0, 40.0, 50.0):
-        at = [r for r in records.values() if r["rz0"] == rz]
-        assert len(at) == 400
-        rates.append(float(f"{100.0 * sum(meets(r, STRICT) for r in at) / len(at):.1f}"))
-    assert rates == documented
+    records = table_i_records.load_parts([RESULTS / f"sweep_{method}_grid21_sample400_seed0.jsonl.gz"])
+    _assert_complete_with_readme_row(records, SweepConfig(grid=21, sample=400, seed=0), 400,
+                                     f"| `{method}` (400 starts each)")
 
 
 def test_the_cluster_simulation_hands_tasks_to_the_first_free_worker():
