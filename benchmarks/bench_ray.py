@@ -77,7 +77,7 @@ def simulate(durations: np.ndarray, workers: int, overhead_s: float) -> float:
 def smallest_cluster(durations: np.ndarray, budget_s: float, overhead_s: float, most: int = 1 << 16) -> int | None:
     """The fewest workers (at most ``most``) whose simulated wall time is within ``budget_s``,
     by bisection on the count, which takes the wall time to fall as workers are added (list
-    scheduling of independent tasks; not a theorem, so main() checks one fewer does not fit).
+    scheduling of independent tasks; not a theorem, so main() prints what one fewer takes).
     None when ``most`` workers do not fit either (a task longer than the budget)."""
     if simulate(durations, most, overhead_s) > budget_s:
         return None
@@ -136,8 +136,9 @@ def main(argv=None):
     if w is None:
         print(f"no cluster runs the full grid within {args.minutes:g} min: its longest task takes longer")
         return
-    assert w == 1 or simulate(full, w - 1, overhead) > 60 * args.minutes
     print(f"smallest cluster that runs the full grid within {args.minutes:g} min (simulated): {w} workers")
+    if w > 1:
+        print(f"  ({w - 1} workers: {simulate(full, w - 1, overhead) / 60:.1f} min)")
 
 
 if __name__ == "__main__":

@@ -225,6 +225,8 @@ def main(argv=None):
     ap.add_argument("--out", default="reach-out")
     ap.add_argument("--against", default=None, metavar="FILE", help="an earlier run's results.jsonl[.gz]")
     args = ap.parse_args(argv)
+    if args.against and not Path(args.against).is_file():
+        raise SystemExit(f"reach.py: --against: no such file: {args.against}")
     earlier = read_records(args.against) if args.against else None  # fail early on a bad file
     for spec in args.methods:
         parse_method(spec)

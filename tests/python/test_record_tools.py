@@ -194,3 +194,11 @@ def test_the_reach_benchmark_compares_a_run_with_earlier_records_case_by_case(tm
     assert lines[1:] == ["  mi brick x 0.1: converged (at rest within tolerance) before, "
                          "still moving (iteration limit) now"]
     assert reach.compare_runs(now, []) == ["against: no case in both"]
+
+
+def test_the_reach_benchmark_names_a_missing_against_file_before_any_case_runs(tmp_path):
+    import reach
+
+    with pytest.raises(SystemExit, match="--against: no such file: .*nothing.jsonl.gz"):
+        reach.main(["--against", str(tmp_path / "nothing.jsonl.gz"), "--out", str(tmp_path / "out")])
+    assert not (tmp_path / "out").exists()
