@@ -9,8 +9,9 @@ this prints ``mivs.sweep.table_i`` on the longest prefix of that order done at e
 per row, with its Wilson interval. Several files are the parts of one sweep (run on
 different days or machines): a task in two of them must have the same outcome in both.
 --sample 0: a sweep of the whole grid. A second table gives how the runs of the prefix ended
-(``mivs.reach.failure_mode``). ``--against FILE...``: the records of another sweep of the same
-grid (another image size, law or code), compared task by task on the starts both ran.
+(``mivs.reach.failure_mode``), a third where the work went by ending. ``--against FILE...``:
+the records of another sweep of the same grid (another image size, law or code), compared
+task by task on the starts both ran.
 """
 
 from __future__ import annotations
@@ -48,6 +49,25 @@ def endings_table(prefix: list[dict]) -> str:
         count = Counter(ending(r) for r in rs)
         lines.append(f"| {rz:g} | {len(rs)} | " + " | ".join(f"{100 * count[e] / len(rs):.1f}"
                                                          for e in (*ENDINGS, "other")) + " |")
+    return "\n".join(lines)
+
+
+def work_table(prefix: list[dict]) -> str:
+    """Where the prefix's work went, by ending: runs, worker-hours (the records' task_s) and
+    iterations, each with its share of the whole."""
+    timed = [r for r in prefix if "timing" in r]
+    if not timed:
+        return "work by ending: no record holds its timing"
+    hours = sum(r["timing"]["task_s"] for r in timed) / 3600
+    iterations = sum(r["iterations"] for r in timed)
+    lines = [f"work by ending ({len(timed)} timed runs, {hours:.2f} worker-hours, {iterations} iterations):",
+             "| ending | runs % | worker-hours | time % | iterations % | iterations per run |", "|---" * 6 + "|"]
+    for e in (*ENDINGS, "other"):
+        rs = [r for r in timed if ending(r) == e]
+        if rs:
+            h, n = sum(r["timing"]["task_s"] for r in rs) / 3600, sum(r["iterations"] for r in rs)
+            lines.append(f"| {e} | {100 * len(rs) / len(timed):.1f} | {h:.2f} | {100 * h / hours:.1f} | "
+                         f"{100 * n / iterations:.1f} | {n / len(rs):.0f} |")
     return "\n".join(lines)
 
 
@@ -107,6 +127,8 @@ def main(argv=None):
               f"({r['paper_geodesic_integral_m2']}) |")
     print()
     print(endings_table(prefix))
+    print()
+    print(work_table(prefix))
     if args.against:
         print()
         print(compare(prefix, load_parts(args.against)))

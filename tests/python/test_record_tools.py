@@ -82,9 +82,10 @@ def test_table_i_is_taken_on_the_completed_prefix_of_the_parts(tmp_path, grid3, 
     a, b = tmp_path / "a.jsonl", tmp_path / "b.jsonl.gz"
     _write(a, [_record(t) for t in grid3[:6]])  # the first task at each rz0: converged
     # the second at each rz0 failed; of the third, only rz0 0's done: rz0 0 has 3 in its prefix
-    _write(b, [_record(t, converged=False) for t in grid3[6:13]] + [_record(grid3[0])], gz=True)
+    failed = [{**_record(t, converged=False), "iterations": 400, "timing": {"task_s": 5.4}} for t in grid3[6:13]]
+    _write(b, failed + [_record(grid3[0])], gz=True)
     table_i_records.main([str(a), str(b), "--grid", "3", "--sample", "0"])
-    table, endings = capsys.readouterr().out.split("\n\n")
+    table, endings, work = capsys.readouterr().out.split("\n\n")
     rows = [line.split(" | ") for line in table.splitlines()[2:]]
     assert [(r[0], r[1], r[2].split()[0]) for r in rows] == [
         ("| 0", "3", "33.3"), ("| 10", "2", "50.0"), ("| 20", "2", "50.0"), ("| 30", "2", "50.0"),
@@ -93,6 +94,10 @@ def test_table_i_is_taken_on_the_completed_prefix_of_the_parts(tmp_path, grid3, 
     assert endings.splitlines()[0].startswith("| rz0 | starts | converged % | still moving % |")
     assert endings.splitlines()[2] == "| 0 | 3 | 33.3 | 66.7 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 |"
     assert endings.splitlines()[3] == "| 10 | 2 | 50.0 | 50.0 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 |"
+    # where the work went: 6 converged runs of 1.8 s and 100 iterations, 7 of 5.4 s and 400
+    assert work.splitlines()[0] == "work by ending (13 timed runs, 0.01 worker-hours, 3400 iterations):"
+    assert work.splitlines()[3:] == ["| converged | 46.2 | 0.00 | 22.2 | 17.6 | 100 |",
+                                     "| still moving | 53.8 | 0.01 | 77.8 | 82.4 | 400 |"]
 
     other = tmp_path / "other.jsonl"  # another sweep of the grid: two of the same tasks, one ended otherwise
     _write(other, [_record(grid3[0], converged=False), _record(grid3[1]), _record(grid3[17])])
