@@ -207,3 +207,22 @@ def test_the_reach_benchmark_names_a_missing_against_file_before_any_case_runs(t
     with pytest.raises(SystemExit, match="--against: no such file: .*nothing.jsonl.gz"):
         reach.main(["--against", str(tmp_path / "nothing.jsonl.gz"), "--out", str(tmp_path / "out")])
     assert not (tmp_path / "out").exists()
+
+
+def test_the_golden_run_tells_the_same_trajectory_from_another(tmp_path, capsys):
+    import golden
+
+    picked = golden.cases(1)
+    assert len(picked) == 4 * 6 + 1 and picked[-1]["start"] is None  # mi, ssd, mi-hybrid, mi-global; MuJoCo
+    case = {"name": "mi near the goal", "method": "mi", "start": [0.02, -0.01, 0.0, 0.0, 0.0, 2.0]}
+    run = golden.digest(case)
+    assert run["reason"] == "at rest within tolerance" and len(run["sha256"]) == 64
+    path = tmp_path / "golden.json"
+    path.write_text(json.dumps({"cases": [case], "runs": [run]}))
+    assert golden.main(["--check", str(path), "--workers", "1"]) == 0  # the same run, bit for bit
+    assert "1 identical, 0 differ" in capsys.readouterr().out
+    path.write_text(json.dumps({"cases": [case], "runs": [{**run, "sha256": "0" * 64}]}))
+    assert golden.main(["--check", str(path), "--workers", "1"]) == 1
+    assert "0 identical, 1 differ" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="--check: no such file"):
+        golden.main(["--check", str(tmp_path / "none.json")])
