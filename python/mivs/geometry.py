@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ._validate import as_pose, as_vector6
@@ -23,21 +25,28 @@ def expm_twist(v) -> np.ndarray:
     return _expm(as_vector6(v, "twist", "(vx, vy, vz, wx, wy, wz)"))
 
 
+_EYE3 = np.eye(3)
+_EYE3.flags.writeable = False
+
+
 def _expm(v) -> np.ndarray:
-    """expm_twist without the check of v (the servo loop's, whose twists are checked finite)."""
+    """expm_twist without the check of v (the servo loop's, whose twists are checked finite).
+    Runs once per iteration of every servo loop, so it avoids NumPy's per-call overheads
+    (np.eye, np.linalg.norm) where that gives the same numbers: sqrt(w . w) is the norm."""
     v = np.asarray(v, dtype=float).reshape(6)
     w = v[3:]
-    th = float(np.linalg.norm(w))
+    th = math.sqrt(w.dot(w))
     k = _hat(w)
     if th < _SMALL_ANGLE:
-        r = np.eye(3) + k
-        vm = np.eye(3) + 0.5 * k
+        r = _EYE3 + k
+        vm = _EYE3 + 0.5 * k
     else:
-        a = np.sin(th) / th
+        sin = np.sin(th)
+        a = sin / th
         b = (1.0 - np.cos(th)) / th**2
-        c = (th - np.sin(th)) / th**3
-        r = np.eye(3) + a * k + b * k @ k
-        vm = np.eye(3) + b * k + c * k @ k
+        c = (th - sin) / th**3
+        r = _EYE3 + a * k + b * k @ k
+        vm = _EYE3 + b * k + c * k @ k
     t = np.eye(4)
     t[:3, :3] = r
     t[:3, 3] = vm @ v[:3]
@@ -46,7 +55,8 @@ def _expm(v) -> np.ndarray:
 
 def rotation_angle_deg(r: np.ndarray) -> float:
     """Angle of a rotation matrix, degrees."""
-    c = np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)
+    c = (float(np.trace(r)) - 1.0) / 2.0
+    c = 1.0 if c > 1.0 else -1.0 if c < -1.0 else c  # np.clip's value, NaN kept, without its call
     return float(np.degrees(np.arccos(c)))
 
 
@@ -57,8 +67,14 @@ def pose_error(w_T_c: np.ndarray, w_T_cd: np.ndarray) -> tuple[float, float]:
 
 def _pose_error(w_T_c: np.ndarray, w_T_cd: np.ndarray) -> tuple[float, float]:
     """pose_error without the checks of the poses (the servo loop's, whose poses are checked finite)."""
-    cd_T_c = np.linalg.inv(w_T_cd) @ w_T_c
-    return float(np.linalg.norm(cd_T_c[:3, 3])), rotation_angle_deg(cd_T_c[:3, :3])
+    return _relative_error(np.linalg.inv(w_T_cd) @ w_T_c)
+
+
+def _relative_error(cd_T_c: np.ndarray) -> tuple[float, float]:
+    """(|t|, angle in deg) of a relative pose; |t| = sqrt(t . t) of a contiguous copy of the
+    column, as np.linalg.norm computes it."""
+    t = cd_T_c[:3, 3].ravel(order="K")
+    return math.sqrt(t.dot(t)), rotation_angle_deg(cd_T_c[:3, :3])
 
 
 def pose_from_offset(w_T_cd: np.ndarray, offset) -> np.ndarray:

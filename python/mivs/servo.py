@@ -8,6 +8,7 @@ actuation (the MuJoCo gantry) pass a ``move`` function instead.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from enum import Enum
@@ -16,7 +17,7 @@ import numpy as np
 
 from ._numbers import is_whole
 from ._validate import as_count, as_flag, as_pose, as_positive
-from .geometry import _expm, _pose_error
+from .geometry import _expm, _pose_error, _relative_error
 
 __all__ = ["Safety", "ServoResult", "Status", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]
 
@@ -49,9 +50,10 @@ class TaskStopped(RuntimeError):
 
 
 def _norm(x: np.ndarray) -> float:
-    """Euclidean norm that does not overflow for finite inputs near the float limit."""
-    m = float(np.max(np.abs(x)))
-    return m * float(np.linalg.norm(x / m)) if m > 0 else 0.0
+    """Euclidean norm that does not overflow for finite inputs near the float limit: sqrt(y . y)
+    of y = x / max|x|, as np.linalg.norm computes it, without its call."""
+    m = float(np.abs(x).max())
+    return m * math.sqrt((x / m).dot(x / m)) if m > 0 else 0.0
 
 
 @dataclass(frozen=True)
@@ -246,8 +248,10 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
     res = ServoResult()
     res.events["saturated_iterations"] = 0
 
+    cd_T_w = np.linalg.inv(w_T_cd)
+
     def record(pose):
-        et, er = _pose_error(pose, w_T_cd)
+        et, er = _relative_error(cd_T_w @ pose)
         res.poses.append(np.array(pose, dtype=float))
         res.errors_t.append(et)
         res.errors_r.append(er)
