@@ -157,7 +157,7 @@ def test_the_recorded_whole_grid_is_complete_and_gives_the_readme_row():
                                      "| `mi`, the whole grid")
 
 
-@pytest.mark.parametrize("method", ["mi", "mi-global", "mi-hybrid"])
+@pytest.mark.parametrize("method", ["mi", "mi-global", "mi-hybrid", "ssd"])
 def test_the_recorded_table_i_samples_are_complete_and_give_the_readme_rows(method):
     """The committed records of the 320x240 Table I sample (400 seeded starts per rz0) hold
     each of its tasks once, with the starts grid_tasks makes today, and give the README's row."""
