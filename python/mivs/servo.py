@@ -53,7 +53,7 @@ def _norm(x: np.ndarray) -> float:
     """Euclidean norm that does not overflow for finite inputs near the float limit: sqrt(y . y)
     of y = x / max|x|, as np.linalg.norm computes it, without its call."""
     m = float(np.abs(x).max())
-    return m * math.sqrt((x / m).dot(x / m)) if m > 0 else 0.0
+    return m * math.sqrt((y := x / m).dot(y)) if m > 0 else 0.0
 
 
 @dataclass(frozen=True)
