@@ -66,6 +66,9 @@ def add_law_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"histogram bins of MI (its finest level), default {_default(TaskConfig, 'bins')}")
     p.add_argument("--prefilter-sigma", type=float, default=None, metavar="PX",
                    help="Gaussian prefilter of MI's finest level (px), default the paper's 1 (5x5)")
+    p.add_argument("--pyramid", action="store_true", default=None,
+                   help="the mi law's coarse levels halve their images (cv2.pyrDown) before a narrower Gaussian: "
+                        "cheaper coarse levels at 320x240, little gain at 160x120 (docs/results.md)")
     p.add_argument("--hessian", choices=MIServo.HESSIANS, default=None,
                    help="the MI law's Hessian: desired (eq. 21, default), current (eq. 15), approx (eq. 22), "
                         "none (gradient ascent)")
@@ -73,7 +76,7 @@ def add_law_arguments(p: argparse.ArgumentParser) -> None:
 
 def law_options(args) -> dict:
     """The MI law options given on the command line (none: the law's defaults)."""
-    options = {"prefilter_sigma": args.prefilter_sigma, "hessian": args.hessian}
+    options = {"prefilter_sigma": args.prefilter_sigma, "hessian": args.hessian, "pyramid": args.pyramid}
     return {k: v for k, v in options.items() if v is not None}
 
 

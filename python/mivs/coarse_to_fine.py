@@ -13,7 +13,7 @@ from .information import PREFILTER_SIGMA, _intensity_map
 from .mi import MIServo, collapse_reason
 
 __all__ = ["AdaptiveGainServo", "COARSE_BINS", "COARSE_DAMPING", "COARSE_SIGMAS", "CoarseToFineServo",
-           "coarse_to_fine_sigmas"]
+           "PYRAMID_FLOOR", "coarse_to_fine_sigmas", "pyramid_halvings"]
 
 #: Prefilter widths (px for a 320 px wide image) of the coarse levels of CoarseToFineServo,
 #: widest first; they scale with the image width, the last level is the paper's 1 px.
@@ -33,6 +33,22 @@ PEAK_FLOOR = 0.3
 SETTLE_FRACTION = 0.1
 SETTLE_PATIENCE = 5
 SETTLE_RATIO = 0.75
+#: With ``pyramid``, a coarse level halves its images while the Gaussian left to apply after the
+#: halvings stays at least PYRAMID_FLOOR px of the reduced image wide, and the reduced image at
+#: least PYRAMID_SIDE px a side.
+PYRAMID_FLOOR = 1.5
+PYRAMID_SIDE = 32
+
+
+def pyramid_halvings(sigma: float, shape, floor: float = PYRAMID_FLOOR) -> int:
+    """The halvings of a ``pyramid`` level of prefilter ``sigma`` (px) on images of ``shape``:
+    the most that leave a Gaussian of at least ``floor`` px (``pyramid_sigma``) on an image of
+    at least PYRAMID_SIDE px a side."""
+    n = 0
+    while (sigma * sigma - (4 ** (n + 1) - 1) / 3.0 >= (floor * 2 ** (n + 1)) ** 2
+           and min(shape) >= PYRAMID_SIDE * 2 ** (n + 1)):
+        n += 1
+    return n
 
 
 def coarse_to_fine_sigmas(width: int, finest: float = PREFILTER_SIGMA) -> tuple[float, ...]:
@@ -73,6 +89,9 @@ class CoarseToFineServo:
       undamped, H*^-1 amplifies the nearly unobservable t_x / r_y and t_y / r_x
       combinations, and far from the optimum the step turns towards them. The
       last level is undamped.
+    - *Pyramid* (off by default, an option): the coarse levels halve their images
+      with cv2.pyrDown (``pyramid_halvings``) before a narrower Gaussian, on 4^-n
+      as many pixels: a fraction of the cost of a wide Gaussian at full size.
     - *Histogram.* The coarse levels use ``coarse_bins`` bins (16): with 8, the
       coarse MI under a partial shadow is maximal away from the goal.
     - *The task at the last level* is e = L_MI(I) - L_MI(I*) (``debias``): the
@@ -104,6 +123,8 @@ class CoarseToFineServo:
         As for MIServo, computed once from the reference for every level.
     hessian : {"desired", "current", "approx", "none"}
         The law of every level, as for MIServo.
+    pyramid : bool
+        Halve the coarse levels' images, down to a Gaussian of ``pyramid_floor`` px.
     peak_window, settle_fraction : int or None, float or None
         None turns the peak rule, or the settle rule, off.
     peak_floor, settle_patience, settle_ratio
@@ -127,7 +148,7 @@ class CoarseToFineServo:
                  intensity_range="auto", bins: int = 8, mask=None, peak_window=PEAK_WINDOW,
                  peak_floor: float = PEAK_FLOOR, settle_fraction=SETTLE_FRACTION,
                  settle_patience: int = SETTLE_PATIENCE, settle_ratio: float = SETTLE_RATIO,
-                 hessian: str = "desired") -> None:
+                 hessian: str = "desired", pyramid: bool = False, pyramid_floor: float = PYRAMID_FLOOR) -> None:
         ref = as_image(reference, "reference")
         if sigmas is None:
             sigmas = coarse_to_fine_sigmas(ref.shape[1])
@@ -138,6 +159,8 @@ class CoarseToFineServo:
             raise ValueError(f"sigmas: expected prefilter widths widest first, each narrower, got {sigmas}")
         as_flag(debias, "debias")
         as_flag(debias_coarse, "debias_coarse")
+        floor = as_positive(pyramid_floor, "pyramid_floor")
+        halvings = [pyramid_halvings(s, ref.shape, floor) if as_flag(pyramid, "pyramid") else 0 for s in sigmas]
         self.switch_ratio = _as_fraction(switch_ratio, "switch_ratio")
         self.peak_window = None if peak_window is None else as_count(peak_window, "peak_window")
         self.peak_floor = _as_fraction(peak_floor, "peak_floor")
@@ -149,10 +172,10 @@ class CoarseToFineServo:
         options = {"depth": depth, "gain": gain, "mask": mask, "intensity_range": fixed_range, "hessian": hessian}
         self.levels: list[MIServo] = []
         self.skipped_sigmas: list[float] = []
-        for s in sigmas[:-1]:
+        for s, n in zip(sigmas[:-1], halvings):
             try:
                 self.levels.append(MIServo(ref, camera, prefilter_sigma=s, damping=damping, debias=debias_coarse,
-                                           bins=coarse_bins, **options))
+                                           bins=coarse_bins, pyramid=n, **options))
             except ValueError as exc:  # nothing at that scale, or no pixel inside its wider border
                 if "too little texture" not in str(exc) and "no pixel left" not in str(exc):
                     raise

@@ -48,6 +48,25 @@ def _prefilter_into(image: np.ndarray, sigma: float, out: np.ndarray | None) -> 
     return np.clip(dst, 0.0, 255.0, out=dst)
 
 
+def pyramid_sigma(sigma: float, halvings: int) -> float:
+    """The Gaussian (px of the reduced image) that, after ``halvings`` of cv2.pyrDown,
+    blurs as a Gaussian of ``sigma`` px does on the full image: pyrDown's 5-tap kernel has a
+    variance of 1 px^2 at its own scale, so n halvings leave (4^n - 1) / 3 px^2 of the full
+    image's."""
+    variance = sigma * sigma - (4 ** halvings - 1) / 3.0
+    if variance <= 0.0:
+        raise ValueError(f"pyramid: {halvings} halvings blur more than a prefilter of sigma {sigma} px")
+    return float(np.sqrt(variance)) / 2 ** halvings
+
+
+def _pyramid_down(image: np.ndarray, halvings: int) -> np.ndarray:
+    """``halvings`` of cv2.pyrDown (replicated border): pixel (r, c) of the result sits on
+    pixel (2^n r, 2^n c) of the image."""
+    for _ in range(halvings):
+        image = cv2.pyrDown(image, borderType=cv2.BORDER_REPLICATE)
+    return image
+
+
 def mutual_information(image, reference, bins=8, prefilter=True, mask=None) -> float:
     """MI between two images with cubic B-spline Parzen windows [DM11, eqs. (10)-(13)].
 

@@ -24,7 +24,7 @@ from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-from ._validate import as_choice, as_positive
+from ._validate import as_choice, as_flag, as_positive
 from .baselines import SIMULATED_CONTRAST, SIMULATED_TILTS, HybridServo, SiftServo
 from .coarse_to_fine import AdaptiveGainServo, CoarseToFineServo, coarse_to_fine_sigmas
 from .global_mi import GlobalMIServo
@@ -112,6 +112,8 @@ def check_options(method: Method, options: dict, single_level: bool = False) -> 
         as_positive(options["prefilter_sigma"], "prefilter_sigma")
     if "hessian" in options:
         as_choice(options["hessian"], "hessian", MIServo.HESSIANS)
+    if "pyramid" in options and not single_level:
+        as_flag(options["pyramid"], "pyramid")
 
 
 def single_level(task) -> bool:

@@ -12,17 +12,19 @@ import threading
 import numpy as np
 
 from . import _core
-from ._validate import as_bins, as_camera, as_choice, as_depth, as_flag, as_image, as_mask, as_positive, same_shape
+from ._validate import as_bins, as_camera, as_choice, as_count, as_depth, as_flag, as_image, as_mask, as_positive
 from .camera import CameraIntrinsics
 from .information import (  # noqa: F401 - the functions of MI, where they were first published
     PREFILTER_SIGMA,
     PREFILTER_SIZE,
     _intensity_map,
     _prefilter_into,
+    _pyramid_down,
     mutual_information,
     mutual_information_256,
     prefilter,
     prefilter_size,
+    pyramid_sigma,
 )
 
 __all__ = ["MI_COLLAPSE", "MIServo", "mutual_information", "mutual_information_256", "prefilter"]
@@ -110,6 +112,10 @@ class MIServo:
         None (the paper) keeps [0, 255]; "auto" takes the reference's 1st and 99th
         percentiles, so that a low-contrast image fills the Nc bins instead of two
         or three of them.
+    pyramid : int
+        n >= 0 (0, the paper, by default): halve the mapped images n times with
+        cv2.pyrDown, then a Gaussian makes up the rest of ``prefilter_sigma``'s blur;
+        MI is taken on those 4^-n as many pixels, the camera scaled to them (an addition).
 
     Raises
     ------
@@ -142,6 +148,7 @@ class MIServo:
         prefilter_sigma: float = PREFILTER_SIGMA,
         damping: float = 0.0,
         intensity_range=None,
+        pyramid: int = 0,
     ) -> None:
         ref = as_image(reference, "reference")
         self.debias = as_flag(debias, "debias")
@@ -150,6 +157,8 @@ class MIServo:
         self._mapped: np.ndarray | None = None  # the mapped image before the prefilter (a buffer)
         self.prefilter_sigma = as_positive(prefilter_sigma, "prefilter_sigma")
         self.camera = as_camera(camera)
+        self.pyramid = as_count(pyramid, "pyramid", low=0)
+        step = 2 ** self.pyramid
         self.depth_map = _as_depth_map(depth, ref.shape)
         self.depth = float(np.median(self.depth_map)) if self.depth_map is not None else as_depth(depth)
         self.bins = as_bins(bins)
@@ -157,17 +166,23 @@ class MIServo:
         self.hessian_law = as_choice(hessian, "hessian", self.HESSIANS)
         self.gain = as_positive(gain, "gain")
         self.shape = ref.shape
-        if min(ref.shape) < 3:
-            raise ValueError(f"reference: needs at least 3x3 pixels, got shape {ref.shape}")
+        if min(ref.shape) < 3 * step:
+            raise ValueError(f"reference: needs at least {3 * step}x{3 * step} pixels, got shape {ref.shape}")
+        if self.pyramid and not self.prefilter:
+            raise ValueError("pyramid: the halvings are part of the prefilter, which is off")
+        self._sigma = pyramid_sigma(self.prefilter_sigma, self.pyramid) if self.pyramid else self.prefilter_sigma
         mask_u8 = as_mask(mask, ref.shape)
-        # Pixels whose prefiltered value depends on the replicated border do not
-        # move with the scene; they are left out with those lacking a central difference.
-        self.border = 1 + (prefilter_size(self.prefilter_sigma) // 2 if self.prefilter else 0)
-        self.reference = self._filter(ref)
+        # Pixels whose prefiltered value depends on the replicated border do not move with the
+        # scene: left out, with those lacking a central difference. With halvings, the plain
+        # border in reduced px: the edge weighs under 0.2 % in a kept pixel (test_pyramid.py).
+        self.border = 1 + -(-(prefilter_size(self.prefilter_sigma) // 2 if self.prefilter else 0) // step)
+        self.reference = self._filter(ref)  # of shape ceil(shape / 2^n)
         c = self.camera
         self._kernel = _core.MIKernel(
-            self.reference, mask_u8, px=c.px, py=c.py, u0=c.u0, v0=c.v0, depth=self.depth,
-            bins=self.bins, border=self.border, depth_map=self.depth_map,
+            self.reference, None if mask_u8 is None else np.ascontiguousarray(mask_u8[::step, ::step]),
+            px=c.px / step, py=c.py / step, u0=c.u0 / step, v0=c.v0 / step, depth=self.depth, bins=self.bins,
+            border=self.border,
+            depth_map=None if self.depth_map is None else np.ascontiguousarray(self.depth_map[::step, ::step]),
         )
         h_star = self._kernel.derivatives(self.reference, kind="full").hessian
         self._h_star = 0.5 * (h_star + h_star.T)
@@ -282,13 +297,15 @@ class MIServo:
     def _filter(self, image: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """The intensity-mapped, prefiltered image (into `out` where it fits); the image
         itself without map and prefilter."""
-        if self._map is None:
-            return _prefilter_into(image, self.prefilter_sigma, out) if self.prefilter else image
+        if self._map is not None:
+            if not self.prefilter:
+                return self._apply_map(image, out)
+            if self._mapped is None or self._mapped.shape != image.shape:
+                self._mapped = np.empty_like(image)
+            image = self._apply_map(image, self._mapped)
         if not self.prefilter:
-            return self._apply_map(image, out)
-        if self._mapped is None or self._mapped.shape != image.shape:
-            self._mapped = np.empty_like(image)
-        return _prefilter_into(self._apply_map(image, self._mapped), self.prefilter_sigma, out)
+            return image
+        return _prefilter_into(_pyramid_down(image, self.pyramid), self._sigma, out)
 
     def _apply_map(self, image: np.ndarray, out: np.ndarray | None) -> np.ndarray:
         """clip((I - lo) scale, 0, 255), into `out` when it is a float64 array of the image's shape."""
@@ -312,7 +329,8 @@ class MIServo:
                 and np.array_equal(arr, raw):
             return self._prepared
         img = as_image(image, "image")
-        same_shape(img, self.reference)
+        if img.shape != self.shape:
+            raise ValueError(f"image: shape {img.shape} differs from the reference's {self.shape}")
         self._cached = False  # until both buffers hold this image
         self._value = None
         transformed = self.prefilter or self._map is not None
@@ -327,5 +345,5 @@ class MIServo:
         return (
             f"MIServo(shape={self.shape}, bins={self.bins}, depth={self.depth}, "
             f"prefilter={self.prefilter}, hessian={self.hessian_law!r}, gain={self.gain}, "
-            f"debias={self.debias}, damping={self.damping})"
+            f"debias={self.debias}, damping={self.damping}, pyramid={self.pyramid})"
         )

@@ -73,6 +73,7 @@ def test_a_diverging_task_is_a_result_not_an_error(tmp_path):
         (["servo", "--prefilter-sigma", "-1", "--renderer", "planar"], "prefilter_sigma"),
         (["servo", "--method", "ssd", "--hessian", "current", "--renderer", "planar"], "law_options"),
         (["servo", "--hessian", "newton"], "invalid choice"),
+        (["servo", "--method", "ssd", "--pyramid", "--renderer", "planar"], "law_options"),
         (["sweep", "--bins", "300", "--grid", "1"], "bins"),
         (["fly"], "invalid choice"),
     ],
@@ -114,10 +115,11 @@ def test_info_names_the_version_and_the_kernel_path(capsys):
 def test_the_kernel_options_reach_the_law_and_the_result(tmp_path):
     out = tmp_path / "run"
     rc = main(["servo", "--renderer", "planar", "--max-iter", "3", "--bins", "16", "--hessian", "current",
-               "--prefilter-sigma", "1.5", "--out", str(out)])
+               "--prefilter-sigma", "1.5", "--pyramid", "--out", str(out)])
     assert rc == 0
     config = json.loads((out / "result.json").read_text())["config"]
-    assert config["bins"] == 16 and config["law_options"] == {"prefilter_sigma": 1.5, "hessian": "current"}
+    assert config["bins"] == 16
+    assert config["law_options"] == {"prefilter_sigma": 1.5, "hessian": "current", "pyramid": True}
     # the defaults leave the configuration as it was: no law options recorded
     rc = main(["servo", "--renderer", "planar", "--max-iter", "1", "--out", str(tmp_path / "plain")])
     assert json.loads((tmp_path / "plain" / "result.json").read_text())["config"]["law_options"] == {}

@@ -35,9 +35,9 @@ ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "benchmarks" / "results"
 
 
-def _readme_row(prefix: str) -> list[float]:
-    """The six convergence rates (%) of the README's Table I row that starts with ``prefix``."""
-    lines = (ROOT / "README.md").read_text().splitlines()
+def _readme_row(prefix: str, doc: str = "README.md") -> list[float]:
+    """The six convergence rates (%) of the Table I row of ``doc`` that starts with ``prefix``."""
+    lines = (ROOT / doc).read_text().splitlines()
     row = next(line for line in lines if line.startswith(prefix))
     return [float(cell.strip(" *%")) for cell in row.split("|")[2:-1]]
 
@@ -134,7 +134,8 @@ def test_the_recheck_reruns_the_first_tasks_of_the_run_order_and_names_each_chan
         sweep_recheck.main([str(records), "--first", "4", "--grid", "3", "--sample", "0"])
 
 
-def _assert_complete_with_readme_row(records: dict, cfg: SweepConfig, per_rz: int, prefix: str) -> None:
+def _assert_complete_with_readme_row(records: dict, cfg: SweepConfig, per_rz: int, prefix: str,
+                                     doc: str = "README.md") -> None:
     """The records hold each task of cfg's sweep once, with the start grid_tasks makes today,
     per_rz at each rz0, and their strict convergence rates (as table_i_records prints them)
     are the README row that starts with ``prefix``."""
@@ -146,7 +147,7 @@ def _assert_complete_with_readme_row(records: dict, cfg: SweepConfig, per_rz: in
         at = [r for r in records.values() if r["rz0"] == rz]
         assert len(at) == per_rz
         rates.append(float(f"{100.0 * sum(meets(r, STRICT) for r in at) / len(at):.1f}"))
-    assert rates == _readme_row(prefix)
+    assert rates == _readme_row(prefix, doc)
 
 
 def test_the_recorded_whole_grid_is_complete_and_gives_the_readme_row():
@@ -164,6 +165,14 @@ def test_the_recorded_table_i_samples_are_complete_and_give_the_readme_rows(meth
     records = table_i_records.load_parts([RESULTS / f"sweep_{method}_grid21_sample400_seed0.jsonl.gz"])
     _assert_complete_with_readme_row(records, SweepConfig(grid=21, sample=400, seed=0), 400,
                                      f"| `{method}` (400 starts each)")
+
+
+@pytest.mark.parametrize(("name", "prefix"), [("mi", "| `mi`, 185 starts each"),
+                                              ("mi-pyramid", "| `mi --pyramid`, 185 starts each")])
+def test_the_recorded_160x120_samples_with_and_without_the_pyramid_give_the_rows_of_results_md(name, prefix):
+    records = table_i_records.load_parts([RESULTS / f"sweep_{name}_grid21_sample185_160x120_seed0.jsonl.gz"])
+    _assert_complete_with_readme_row(records, SweepConfig(grid=21, sample=185, seed=0), 185, prefix,
+                                     "docs/results.md")
 
 
 def test_the_cluster_simulation_hands_tasks_to_the_first_free_worker():
