@@ -24,7 +24,7 @@ from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-from ._validate import as_choice, as_flag, as_positive
+from ._validate import as_choice, as_count, as_flag, as_positive
 from .baselines import SIMULATED_CONTRAST, SIMULATED_TILTS, HybridServo, SiftServo
 from .coarse_to_fine import AdaptiveGainServo, CoarseToFineServo, coarse_to_fine_sigmas
 from .global_mi import GlobalMIServo
@@ -114,6 +114,11 @@ def check_options(method: Method, options: dict, single_level: bool = False) -> 
         as_choice(options["hessian"], "hessian", MIServo.HESSIANS)
     if "pyramid" in options and not single_level:
         as_flag(options["pyramid"], "pyramid")
+    elif "pyramid" in options:
+        if isinstance(options["pyramid"], bool):
+            raise ValueError("pyramid: the MI law as printed, or across modalities, is one MIServo level, "
+                             "with no coarse levels to halve (MIServo's pyramid is a count of halvings)")
+        as_count(options["pyramid"], "pyramid", low=0)
 
 
 def single_level(task) -> bool:

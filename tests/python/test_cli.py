@@ -74,6 +74,7 @@ def test_a_diverging_task_is_a_result_not_an_error(tmp_path):
         (["servo", "--method", "ssd", "--hessian", "current", "--renderer", "planar"], "law_options"),
         (["servo", "--hessian", "newton"], "invalid choice"),
         (["servo", "--method", "ssd", "--pyramid", "--renderer", "planar"], "law_options"),
+        (["servo", "--as-printed", "--pyramid", "--renderer", "planar"], "no coarse levels to halve"),
         (["sweep", "--bins", "300", "--grid", "1"], "bins"),
         (["fly"], "invalid choice"),
     ],

@@ -161,6 +161,9 @@ def test_law_options_check_the_pyramid_flag():
     with pytest.raises(ValueError, match="pyramid: expected True or False"):
         laws.check_options(laws.get("mi"), {"pyramid": "on"})
     laws.check_options(laws.get("mi"), {"pyramid": True})
+    with pytest.raises(ValueError, match="pyramid: the MI law as printed, or across modalities, is one MIServo level"):
+        laws.check_options(laws.get("mi"), {"pyramid": True}, single_level=True)
+    laws.check_options(laws.get("mi"), {"pyramid": 1}, single_level=True)  # MIServo's count
 
 
 def test_the_pyramid_benchmark_prints_a_row_per_coarse_level(capsys):
