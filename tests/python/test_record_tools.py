@@ -167,11 +167,14 @@ def test_the_recorded_table_i_samples_are_complete_and_give_the_readme_rows(meth
                                      f"| `{method}` (400 starts each)")
 
 
-@pytest.mark.parametrize(("name", "prefix"), [("mi", "| `mi`, 185 starts each"),
-                                              ("mi-pyramid", "| `mi --pyramid`, 185 starts each")])
-def test_the_recorded_160x120_samples_with_and_without_the_pyramid_give_the_rows_of_results_md(name, prefix):
-    records = table_i_records.load_parts([RESULTS / f"sweep_{name}_grid21_sample185_160x120_seed0.jsonl.gz"])
-    _assert_complete_with_readme_row(records, SweepConfig(grid=21, sample=185, seed=0), 185, prefix,
+@pytest.mark.parametrize(("name", "sample", "prefix"), [
+    ("mi_grid21_sample185_160x120", 185, "| `mi`, 185 starts each"),
+    ("mi-pyramid_grid21_sample185_160x120", 185, "| `mi --pyramid`, 185 starts each"),
+    ("mi_grid21_sample400", 400, "| `mi`, 400 starts each"),
+    ("mi-pyramid_grid21_sample400", 400, "| `mi --pyramid`, 400 starts each")])
+def test_the_recorded_samples_with_and_without_the_pyramid_give_the_rows_of_results_md(name, sample, prefix):
+    records = table_i_records.load_parts([RESULTS / f"sweep_{name}_seed0.jsonl.gz"])
+    _assert_complete_with_readme_row(records, SweepConfig(grid=21, sample=sample, seed=0), sample, prefix,
                                      "docs/results.md")
 
 
