@@ -9,7 +9,7 @@ import numpy as np
 
 from ._validate import as_count, as_flag, as_image, as_positive
 from .camera import CameraIntrinsics
-from .information import PREFILTER_SIGMA, _intensity_map
+from .information import PREFILTER_SIGMA, _intensity_map, _pyramid_variance
 from .mi import MIServo, collapse_reason
 
 __all__ = ["AdaptiveGainServo", "COARSE_BINS", "COARSE_DAMPING", "COARSE_SIGMAS", "CoarseToFineServo",
@@ -45,7 +45,7 @@ def pyramid_halvings(sigma: float, shape, floor: float = PYRAMID_FLOOR) -> int:
     the most that leave a Gaussian of at least ``floor`` px (``pyramid_sigma``) on an image of
     at least PYRAMID_SIDE px a side."""
     n = 0
-    while (sigma * sigma - (4 ** (n + 1) - 1) / 3.0 >= (floor * 2 ** (n + 1)) ** 2
+    while (_pyramid_variance(sigma, n + 1) >= (floor * 2 ** (n + 1)) ** 2
            and min(shape) >= PYRAMID_SIDE * 2 ** (n + 1)):
         n += 1
     return n
@@ -159,8 +159,8 @@ class CoarseToFineServo:
             raise ValueError(f"sigmas: expected prefilter widths widest first, each narrower, got {sigmas}")
         as_flag(debias, "debias")
         as_flag(debias_coarse, "debias_coarse")
-        floor = as_positive(pyramid_floor, "pyramid_floor")
-        halvings = [pyramid_halvings(s, ref.shape, floor) if as_flag(pyramid, "pyramid") else 0 for s in sigmas]
+        pyramid, floor = as_flag(pyramid, "pyramid"), as_positive(pyramid_floor, "pyramid_floor")
+        halvings = [pyramid_halvings(s, ref.shape, floor) if pyramid else 0 for s in sigmas[:-1]]
         self.switch_ratio = _as_fraction(switch_ratio, "switch_ratio")
         self.peak_window = None if peak_window is None else as_count(peak_window, "peak_window")
         self.peak_floor = _as_fraction(peak_floor, "peak_floor")

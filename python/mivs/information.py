@@ -48,12 +48,17 @@ def _prefilter_into(image: np.ndarray, sigma: float, out: np.ndarray | None) -> 
     return np.clip(dst, 0.0, 255.0, out=dst)
 
 
+def _pyramid_variance(sigma: float, halvings: int) -> float:
+    """The variance (px^2 of the full image) of the Gaussian of ``sigma`` px left after
+    ``halvings`` of cv2.pyrDown: its 5-tap kernel has a variance of 1 px^2 at its own scale,
+    so n halvings blur by (4^n - 1) / 3 px^2 of the full image."""
+    return sigma * sigma - (4 ** halvings - 1) / 3.0
+
+
 def pyramid_sigma(sigma: float, halvings: int) -> float:
     """The Gaussian (px of the reduced image) that, after ``halvings`` of cv2.pyrDown,
-    blurs as a Gaussian of ``sigma`` px does on the full image: pyrDown's 5-tap kernel has a
-    variance of 1 px^2 at its own scale, so n halvings leave (4^n - 1) / 3 px^2 of the full
-    image's."""
-    variance = sigma * sigma - (4 ** halvings - 1) / 3.0
+    blurs as a Gaussian of ``sigma`` px does on the full image."""
+    variance = _pyramid_variance(sigma, halvings)
     if variance <= 0.0:
         raise ValueError(f"pyramid: {halvings} halvings blur more than a prefilter of sigma {sigma} px")
     return float(np.sqrt(variance)) / 2 ** halvings

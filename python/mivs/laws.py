@@ -112,13 +112,14 @@ def check_options(method: Method, options: dict, single_level: bool = False) -> 
         as_positive(options["prefilter_sigma"], "prefilter_sigma")
     if "hessian" in options:
         as_choice(options["hessian"], "hessian", MIServo.HESSIANS)
-    if "pyramid" in options and not single_level:
-        as_flag(options["pyramid"], "pyramid")
-    elif "pyramid" in options:
-        if isinstance(options["pyramid"], bool):
+    if "pyramid" in options:
+        if not single_level:
+            as_flag(options["pyramid"], "pyramid")
+        elif isinstance(options["pyramid"], bool):
             raise ValueError("pyramid: the MI law as printed, or across modalities, is one MIServo level, "
                              "with no coarse levels to halve (MIServo's pyramid is a count of halvings)")
-        as_count(options["pyramid"], "pyramid", low=0)
+        else:
+            as_count(options["pyramid"], "pyramid", low=0)
 
 
 def single_level(task) -> bool:
