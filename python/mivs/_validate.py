@@ -50,9 +50,10 @@ def as_mask(mask, shape: tuple[int, int], name: str = "mask") -> np.ndarray | No
     return np.ascontiguousarray(arr != 0, dtype=np.uint8)
 
 
-def same_shape(image: np.ndarray, reference: np.ndarray, name: str = "image") -> None:
-    if image.shape != reference.shape:
-        raise ValueError(f"{name}: shape {image.shape} differs from the reference's {reference.shape}")
+def same_shape(image: np.ndarray, shape: tuple, name: str = "image") -> None:
+    """ValueError naming `name` unless the image has the reference's `shape`."""
+    if image.shape != tuple(shape):
+        raise ValueError(f"{name}: shape {image.shape} differs from the reference's {tuple(shape)}")
 
 
 #: The limits the kernel enforces (cpp/include/mivs/histogram.hpp, types.hpp), read from it.

@@ -121,7 +121,7 @@ class SiftServo:
     def matches(self, image) -> tuple[np.ndarray, np.ndarray]:
         """Inlier matches: (current (n, 2), desired (n, 2)) pixel coordinates."""
         img = as_image(image, "image")
-        same_shape(img, self.reference)
+        same_shape(img, self.reference.shape)
         kp, des = self._sift.detectAndCompute(img.astype(np.uint8), None)
         if des is None or len(kp) < 2:
             return np.zeros((0, 2)), np.zeros((0, 2))

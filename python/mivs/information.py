@@ -98,7 +98,7 @@ def mutual_information(image, reference, bins=8, prefilter=True, mask=None) -> f
     """
     img = as_image(image, "image")
     ref = as_image(reference, "reference")
-    same_shape(img, ref)
+    same_shape(img, ref.shape)
     n_bins = as_bins(bins)
     m = as_mask(mask, img.shape)
     if as_flag(prefilter, "prefilter"):
@@ -114,7 +114,7 @@ def mutual_information_256(image, reference) -> float:
     """
     img = as_image(image, "image")
     ref = as_image(reference, "reference")
-    same_shape(img, ref)
+    same_shape(img, ref.shape)
     return _core.mutual_information_256(img, ref)
 
 

@@ -11,7 +11,7 @@ import threading
 
 import numpy as np
 
-from . import _core
+from . import _core, _validate
 from ._validate import as_bins, as_camera, as_choice, as_count, as_depth, as_flag, as_image, as_mask, as_positive
 from .camera import CameraIntrinsics
 from .information import (  # noqa: F401 - the functions of MI, where they were first published
@@ -329,8 +329,7 @@ class MIServo:
                 and np.array_equal(arr, raw):
             return self._prepared
         img = as_image(image, "image")
-        if img.shape != self.shape:
-            raise ValueError(f"image: shape {img.shape} differs from the reference's {self.shape}")
+        _validate.same_shape(img, self.shape)  # the raw image's: the pyramid reduces the reference
         self._cached = False  # until both buffers hold this image
         self._value = None
         transformed = self.prefilter or self._map is not None

@@ -132,7 +132,7 @@ class PhotometricServo:
         # Unfiltered, the kernel checks the intensities of exactly this array (naming it
         # "image"), so the check is not made twice.
         img = as_image(image, "image", check=self.prefilter)
-        same_shape(img, self.reference)
+        same_shape(img, self.reference.shape)
         return _prefilter(img) if self.prefilter else img
 
 
