@@ -9,6 +9,7 @@ makes the summary figures of earlier output folders (``mivs figures --from``).
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -22,12 +23,14 @@ __all__ = ["comparison_table", "error_image", "figures_from", "history", "run_to
 
 
 def history(outcome: TaskOutcome) -> dict:
-    """The per-iteration record of a task as JSON-ready lists (stored in result.json)."""
+    """The per-iteration record of a task as JSON-ready lists (stored in result.json); the
+    non-finite cost that stopped a task ("non-finite cost") as null, NaN being no JSON."""
     res = outcome.result
     comp = res.error_components(outcome.w_T_cd)
     return {"dt": outcome.config.dt, "error_t_m": list(map(float, res.errors_t)),
             "error_r_deg": list(map(float, res.errors_r)), "error_components": comp.tolist(),
-            "velocity": [list(map(float, v)) for v in res.velocities], "cost": list(map(float, res.costs)),
+            "velocity": [list(map(float, v)) for v in res.velocities],
+            "cost": [float(c) if math.isfinite(c) else None for c in res.costs],
             "converged": bool(res.converged), "reason": res.reason}
 
 

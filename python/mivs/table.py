@@ -144,29 +144,42 @@ def table_i(results) -> list[dict]:
     return rows
 
 
+def _undefined(value) -> bool:
+    """NaN marks what a row cannot say: no converged run, no paper figure, too few points for a hull."""
+    return isinstance(value, float) and not math.isfinite(value)
+
+
+def _cell(value, spec: str = "") -> str:
+    return "–" if _undefined(value) else format(value, spec)
+
+
 def format_table(rows) -> str:
+    """Table I in Markdown; an undefined value (NaN in the rows) as a dash."""
     head = ("| rz0 (deg) | tasks | convergence % (paper) | 95 % interval | loose 1 cm/1 deg % | 10 % of initial % | "
             f"within {NEAR_RADIUS:g} m % | path length m (paper) | integral m^2 (paper) | final error mm, deg | "
             "iterations | hull m^3 (radius m) |")
     lines = [head, "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lo, hi = r["convergence_ci_low_pct"], r["convergence_ci_high_pct"]
+        lo, hi = _cell(r["convergence_ci_low_pct"], ".1f"), _cell(r["convergence_ci_high_pct"], ".1f")
         lines.append(f"| {r['rz0_deg']:.0f} | {r['tasks']} | "
-                     f"{r['convergence_pct']:.1f} ({r['paper_convergence_pct']}) | {lo:.1f}-{hi:.1f} | "
-                     f"{r['convergence_loose_pct']:.1f} | {r['convergence_tenth_pct']:.1f} | "
-                     f"{r['convergence_near_pct']:.1f} ({r['near_tasks']}) | "
-                     f"{r['path_length_m']:.2f} ({r['paper_path_length_m']}) | "
-                     f"{r['geodesic_integral_m2']:.3f} ({r['paper_geodesic_integral_m2']}) | "
-                     f"{r['final_error_t_mm']:.3f}, {r['final_error_r_deg']:.3f} | {r['iterations']:.0f} | "
-                     f"{r['hull_volume_m3']:.2f} ({r['hull_radius_m']:.2f}) |")
+                     f"{_cell(r['convergence_pct'], '.1f')} ({_cell(r['paper_convergence_pct'])}) | {lo}-{hi} | "
+                     f"{_cell(r['convergence_loose_pct'], '.1f')} | {_cell(r['convergence_tenth_pct'], '.1f')} | "
+                     f"{_cell(r['convergence_near_pct'], '.1f')} ({r['near_tasks']}) | "
+                     f"{_cell(r['path_length_m'], '.2f')} ({_cell(r['paper_path_length_m'])}) | "
+                     f"{_cell(r['geodesic_integral_m2'], '.3f')} ({_cell(r['paper_geodesic_integral_m2'])}) | "
+                     f"{_cell(r['final_error_t_mm'], '.3f')}, {_cell(r['final_error_r_deg'], '.3f')} | "
+                     f"{_cell(r['iterations'], '.0f')} | "
+                     f"{_cell(r['hull_volume_m3'], '.2f')} ({_cell(r['hull_radius_m'], '.2f')}) |")
     return "\n".join(lines) + "\n"
 
 
 def write_tables(rows, out_dir) -> None:
+    """table_i.json, .md and .csv; an undefined value is null in the JSON (NaN is not JSON) and empty in the CSV."""
     out = Path(out_dir)
-    (out / "table_i.json").write_text(json.dumps(rows, indent=2) + "\n")
+    files = [{k: None if _undefined(v) else v for k, v in r.items()} for r in rows]
+    (out / "table_i.json").write_text(json.dumps(files, indent=2, allow_nan=False) + "\n")
     (out / "table_i.md").write_text(format_table(rows))
     with (out / "table_i.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["rz0_deg"])
         w.writeheader()
-        w.writerows(rows)
+        w.writerows(files)

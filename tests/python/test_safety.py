@@ -1,9 +1,14 @@
 """The servo loop's guards: saturation, workspace, non-finite values; and a soak test."""
 
+import json
+from types import SimpleNamespace
+
 import cv2
 import mivs
 import numpy as np
 import pytest
+from mivs.plots import plot_history
+from mivs.report import history
 from mivs.servo import Safety, StopRule, servo_loop
 from mivs.sim import PlanarScene, fronto_parallel_pose
 from mivs.textures import load_texture
@@ -56,10 +61,16 @@ def test_leaving_the_workspace_stops_the_task():
     (ConstantLaw([0.0] * 6), lambda image: float("nan"), "non-finite cost"),
     (ConstantLaw([1e308, 1e308, 0, 0, 0, 0]), None, "non-finite pose"),
 ])
-def test_non_finite_values_stop_the_task_with_a_reason(law, cost, reason):
+def test_non_finite_values_stop_the_task_with_a_reason(law, cost, reason, tmp_path):
     res = _run(law, cost=cost, dt=10.0)
     assert not res.converged and res.reason == reason
     assert all(np.isfinite(p).all() for p in res.poses)
+    # result.json's history stays JSON (no NaN), and errors.png draws the null cost
+    outcome = SimpleNamespace(result=res, w_T_cd=DESIRED, config=SimpleNamespace(dt=10.0))
+    h = json.loads(json.dumps(history(outcome), allow_nan=False))
+    assert h["cost"] == ([None] if cost is not None else [])
+    if cost is not None:
+        assert plot_history(h, "a law", tmp_path / "errors.png").stat().st_size > 0
 
 
 def _rss_mib():

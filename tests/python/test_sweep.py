@@ -131,6 +131,28 @@ def test_table_metrics_on_hand_made_records():
     assert row["paper_convergence_pct"] == 26.7
 
 
+def test_undefined_values_are_null_in_the_json_empty_in_the_csv_a_dash_in_the_markdown(tmp_path):
+    """A row with no converged run, no paper figure (rz0 = 5) and no hull: NaN in the rows,
+    which the files must not write as NaN (not JSON: jq, JavaScript and R refuse it)."""
+    import csv
+
+    recs = [{"id": "a", "rz0": 5.0, "iterations": 5, "initial_error_t_m": 1.0, "final_error_t_m": 2.0,
+             "final_error_r_deg": 50.0, "path_length_m": 5.0, "geodesic_integral_m2": 2.0}]
+    rows = table_i(recs)
+    assert np.isnan(rows[0]["path_length_m"]) and np.isnan(rows[0]["paper_convergence_pct"])
+    table.write_tables(rows, tmp_path)
+    text = (tmp_path / "table_i.json").read_text()
+    assert "NaN" not in text
+    (row,) = json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in table_i.json"))
+    assert row["path_length_m"] is None and row["hull_volume_m3"] is None and row["paper_convergence_pct"] is None
+    assert row["convergence_pct"] == 0.0 and row["tasks"] == 1  # the defined values as they were
+    with (tmp_path / "table_i.csv").open() as f:
+        (line,) = list(csv.DictReader(f))
+    assert line["path_length_m"] == "" and line["convergence_pct"] == "0.0"
+    md = (tmp_path / "table_i.md").read_text().splitlines()[2]
+    assert "nan" not in md.lower() and md.startswith("| 5 | 1 | 0.0 (–) | 0.0-79.3 |"), md
+
+
 def test_small_sweep_end_to_end_and_identical_for_1_and_2_workers(tmp_path):
     one = run_sweep(SMALL, tmp_path / "one", workers=1)
     two = run_sweep(SMALL, tmp_path / "two", workers=2)
