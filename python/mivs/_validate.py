@@ -14,6 +14,11 @@ from .camera import CameraIntrinsics
 MAX_INTENSITY = 255.0
 
 
+class ArgumentTypeError(TypeError, ValueError):
+    """An argument of the wrong kind (a boolean or complex image, a tuple for a camera): a
+    TypeError, and a ValueError as every other bad argument, so `except ValueError` catches it."""
+
+
 def as_image(array, name: str, check: bool = True) -> np.ndarray:
     """A C-contiguous float64 copy-or-view of a 2-D intensity image in [0, 255].
 
@@ -25,7 +30,7 @@ def as_image(array, name: str, check: bool = True) -> np.ndarray:
     if arr.dtype == np.bool_ or not (
         np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
     ):
-        raise TypeError(f"{name}: expected an integer or floating array, got dtype {arr.dtype}")
+        raise ArgumentTypeError(f"{name}: expected an integer or floating array, got dtype {arr.dtype}")
     if arr.ndim != 2:
         raise ValueError(f"{name}: expected a 2-D (H, W) array, got shape {arr.shape}")
     if arr.size == 0:
@@ -44,7 +49,7 @@ def as_mask(mask, shape: tuple[int, int], name: str = "mask") -> np.ndarray | No
     if arr.shape != tuple(shape):
         raise ValueError(f"{name}: expected shape {tuple(shape)}, got {arr.shape}")
     if not (arr.dtype == np.bool_ or np.issubdtype(arr.dtype, np.number)):
-        raise TypeError(f"{name}: expected a boolean array, got dtype {arr.dtype}")
+        raise ArgumentTypeError(f"{name}: expected a boolean array, got dtype {arr.dtype}")
     if np.issubdtype(arr.dtype, np.floating) and not np.isfinite(arr).all():
         raise ValueError(f"{name}: contains NaN or inf")
     return np.ascontiguousarray(arr != 0, dtype=np.uint8)
@@ -161,7 +166,7 @@ def as_depth(value) -> float:
 
 def as_camera(camera) -> CameraIntrinsics:
     if not isinstance(camera, CameraIntrinsics):
-        raise TypeError(f"camera: expected a CameraIntrinsics, got {type(camera).__name__}")
+        raise ArgumentTypeError(f"camera: expected a CameraIntrinsics, got {type(camera).__name__}")
     return camera
 
 

@@ -41,6 +41,12 @@ def test_bad_dtypes(images):
         mivs.mutual_information(a > 100, b)
     with pytest.raises(TypeError, match="image"):
         mivs.mutual_information(a.astype(complex), b)
+    # the wrong kind of argument is a ValueError too, as every other bad argument
+    cam = mivs.CameraIntrinsics.from_fovy(60.0, a.shape[1], a.shape[0])
+    for call in (lambda: mivs.mutual_information(a > 100, b), lambda: mivs.MIServo(b, cam, mask=a.astype(str)),
+                 lambda: mivs.MIServo(b, (100, 100, 16, 12))):
+        with pytest.raises(ValueError, match="image|mask|camera"):
+            call()
 
 
 def test_shape_mismatch(images):
