@@ -111,11 +111,15 @@ def _sweep(args) -> int:
         return _fail(f"workers: expected >= 1, got {args.workers}")
     out_dir = _out_dir(args.out)
     total = len(grid_tasks(cfg))
-    sys.stderr.write(f"mivs: sweep of {total} tasks ({args.method}, {args.protocol} protocol, {args.renderer}, "
-                     f"{args.workers} workers, {args.backend}) into {out_dir}/\n")
-    tty = sys.stderr.isatty()
+    tty, started = sys.stderr.isatty(), []
 
     def progress(done, n):
+        if not started:  # run_sweep's first call: its checks passed (a refusal is one line), the tasks begin
+            started.append(done)
+            sys.stderr.write(f"mivs: sweep of {total} tasks ({args.method}, {args.protocol} protocol, "
+                             f"{args.renderer}, {args.workers} workers, {args.backend}) into {out_dir}/\n")
+            if not tty:
+                return
         if tty:
             width = 40
             fill = int(width * done / n)
@@ -128,7 +132,7 @@ def _sweep(args) -> int:
         res = run_sweep(cfg, out_dir, workers=args.workers, backend=args.backend, address=args.address,
                         progress=progress)
     finally:
-        if tty:
+        if tty and started:
             sys.stderr.write("\n")
     for line in res["bad_lines"]:
         sys.stderr.write(f"mivs: warning: results.jsonl {line} was corrupt; its task was run again\n")

@@ -129,8 +129,9 @@ def _intensity_map(intensity_range, reference: np.ndarray):
         as_choice(intensity_range, "intensity_range", ("auto",))
         lo, hi = (float(v) for v in np.percentile(reference, AUTO_RANGE_PERCENTILES))
         if hi - lo < MIN_INTENSITY_SPAN:
-            raise ValueError(f"reference: too little texture, its {AUTO_RANGE_PERCENTILES[0]:g}th to "
-                             f"{AUTO_RANGE_PERCENTILES[1]:g}th percentile intensities span {hi - lo:.3g} grey levels")
+            raise ValueError(f"reference: too little texture, the {AUTO_RANGE_PERCENTILES[0]:g} % and "
+                             f"{AUTO_RANGE_PERCENTILES[1]:g} % percentiles of its intensities are {hi - lo:.3g} "
+                             f"grey levels apart (at least {MIN_INTENSITY_SPAN:g} needed)")
     else:
         try:
             lo, hi = (float(v) for v in intensity_range)

@@ -38,7 +38,7 @@ from .table import (  # noqa: F401 - the sweep's records and tables, published h
     wilson,
     write_tables,
 )
-from .tasks import TaskConfig, check_fields, check_task, run_task, task_stop
+from .tasks import TaskConfig, check_fields, check_reference, check_task, run_task, task_stop
 
 __all__ = ["PAPER_TABLE_I", "SweepConfig", "completed_prefix", "grid_tasks", "load_results", "run_order", "run_sweep",
            "table_i"]
@@ -268,16 +268,10 @@ def _ray_run(cfg, todo, address, on_result):
                        "converged": False, "reason": f"worker failed: {type(exc).__name__}", "iterations": 0})
 
 
-def compare_sweeps(a: list[dict], b: list[dict]) -> dict:
-    """Per-task agreement of two sweeps over the same grid (e.g. planar vs MuJoCo)."""
-    bb = {r["id"]: r for r in b}
-    same = [(meets(r, STRICT) == meets(bb[r["id"]], STRICT)) for r in a if r["id"] in bb]
-    return {"tasks": len(same), "agreement_pct": 100.0 * sum(same) / max(len(same), 1)}
-
-
 def run_sweep(cfg: SweepConfig, out_dir, *, workers: int = 1, backend: str = "local", address=None,
               progress=None) -> dict:
-    """Runs (or resumes) a sweep; returns {"results": [...], "table": [...], "bad_lines": [...]}."""
+    """Runs (or resumes) a sweep; returns {"results": [...], "table": [...], "bad_lines": [...]}.
+    ``progress(done, total)``: once when the checks have passed and the tasks begin, then after each task."""
     if backend not in ("local", "ray"):
         raise ValueError(f"backend: expected 'local' or 'ray', got {backend!r}")
     if int(workers) < 1:
@@ -295,6 +289,15 @@ def run_sweep(cfg: SweepConfig, out_dir, *, workers: int = 1, backend: str = "lo
         path.write_text("".join(json.dumps(done[t["id"]]) + "\n" for t in tasks if t["id"] in done))
     todo = [t for t in run_order(tasks, cfg.seed) if t["id"] not in done]
     count = [len(tasks) - len(todo)]
+    if todo:  # every task's reference: a law that refuses it is refused once, before the tasks
+        reference_task = _task_config(cfg, None)
+        if backend == "local" and workers > 1:  # in a child: no renderer in the parent the pool forks
+            with ProcessPoolExecutor(max_workers=1) as pool:
+                pool.submit(check_reference, reference_task).result()
+        else:
+            check_reference(reference_task)
+    if progress:
+        progress(count[0], len(tasks))
 
     def on_result(rec):
         _append(path, rec)

@@ -27,7 +27,7 @@ from .sim.session import task_scene
 from .textures import MULTIMODAL, TEXTURES, load_image, load_texture
 
 __all__ = ["PAPER_TASKS", "RENDERERS", "TASK_SAFETY", "TASK_STOP", "TaskConfig", "TaskOutcome", "TaskSummary",
-           "check_task", "run_comparison", "run_task", "task_stop"]
+           "check_reference", "check_task", "run_comparison", "run_task", "task_stop"]
 
 RENDERERS = ("mujoco", "planar")
 #: When a task stops: success within 1 cm and 1 deg (the loose criterion of later work; the
@@ -244,6 +244,24 @@ def check_task(cfg: TaskConfig) -> None:
     _prepare(cfg)
 
 
+def _law(cfg: TaskConfig, sim, camera, w_T_cd):
+    """The desired image and the task's law built on it (ValueError where the law refuses it)."""
+    desired = _desired_image(cfg, sim, camera, w_T_cd)
+    depth_map = _filled(sim.depth(w_T_cd)) if laws.get(cfg.method).needs_depth_map else None
+    return desired, laws.build(cfg, desired, camera, depth_map)
+
+
+def check_reference(cfg: TaskConfig) -> None:
+    """Raises the ValueError with which the task's law refuses its desired image (too little
+    texture, say): the same whatever the start, so a sweep checks it once, not in every task."""
+    texture, camera, w_T_cd, _, _ = _prepare(replace(cfg, start=(0.0,) * 6))
+    sim = task_scene(cfg, texture, camera)
+    try:
+        _law(cfg, sim, camera, w_T_cd)
+    finally:
+        sim.close()
+
+
 def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
     """Runs one positioning task.
 
@@ -256,9 +274,7 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
     texture, camera, w_T_cd, w_T_c0, visible = _prepare(cfg)
     sim = task_scene(cfg, texture, camera)
     try:
-        desired = _desired_image(cfg, sim, camera, w_T_cd)
-        depth_map = _filled(sim.depth(w_T_cd)) if laws.get(cfg.method).needs_depth_map else None
-        law = laws.build(cfg, desired, camera, depth_map)
+        desired, law = _law(cfg, sim, camera, w_T_cd)
         pose0 = sim.start(w_T_c0)
         frames = {}
 

@@ -69,6 +69,7 @@ def test_a_diverging_task_is_a_result_not_an_error(tmp_path):
         (["sweep", "--stall", "-1", "--grid", "1"], "stall"),
         (["sweep", "--size", "320by240", "--grid", "1"], "size"),
         (["sweep", "--size", "4x4", "--grid", "1"], "size"),
+        (["sweep", "--size", "8x8", "--grid", "1"], "reference: too little texture"),  # once, not in every task
         (["servo", "--bins", "3", "--renderer", "planar"], "bins"),
         (["servo", "--prefilter-sigma", "-1", "--renderer", "planar"], "prefilter_sigma"),
         (["servo", "--method", "ssd", "--hessian", "current", "--renderer", "planar"], "law_options"),

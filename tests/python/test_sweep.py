@@ -153,6 +153,19 @@ def test_undefined_values_are_null_in_the_json_empty_in_the_csv_a_dash_in_the_ma
     assert "nan" not in md.lower() and md.startswith("| 5 | 1 | 0.0 (–) | 0.0-79.3 |"), md
 
 
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_reference_the_law_refuses_is_refused_once_before_the_tasks(workers, tmp_path):
+    """The desired image is every task's: a sweep on a blank texture is a ValueError, not a
+    table of tasks that each recorded the same error."""
+    import cv2
+
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((64, 64), 128, np.uint8))
+    with pytest.raises(ValueError, match="reference: too little texture"):
+        run_sweep(SweepConfig(grid=2, rz=(0,), texture=str(blank), max_iter=5), tmp_path / "out", workers=workers)
+    assert not (tmp_path / "out" / "results.jsonl").exists()
+
+
 def test_small_sweep_end_to_end_and_identical_for_1_and_2_workers(tmp_path):
     one = run_sweep(SMALL, tmp_path / "one", workers=1)
     two = run_sweep(SMALL, tmp_path / "two", workers=2)
