@@ -278,6 +278,12 @@ def test_the_planar_scene_names_a_bad_size_or_pose():
             call(np.full((4, 4), np.nan))
     with pytest.raises(ValueError, match=r"w_T_c: expected a 4x4 pose, got shape \(3, 3\)"):
         scene.render(np.eye(3))
+    # a camera of another image than the default 320 x 240 names its size, or is refused
+    with pytest.raises(ValueError, match=r"size: the camera's principal point \(15.5, 11.5\) is not the centre"):
+        PlanarScene(texture, 1.0, cam)
+    assert PlanarScene(texture, 1.0, mivs.CameraIntrinsics(870.0, 870.0, 160.0, 120.0)).size == (320, 240)  # ViSP's
+    with pytest.raises(ValueError, match="camera: expected a CameraIntrinsics"):
+        PlanarScene(texture, 1.0, (100.0, 100.0, 15.5, 11.5), size=(32, 24))
 
 
 @pytest.mark.parametrize("size", [(160.5, 120), (0, 120), "160x120"])

@@ -9,7 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .._validate import as_image, as_image_size, as_pose, as_positive
+from .._validate import as_camera, as_image, as_image_size, as_pose, as_positive
 from ..camera import CameraIntrinsics
 
 __all__ = ["PlanarScene", "background_level", "fronto_parallel_pose"]
@@ -19,6 +19,8 @@ __all__ = ["PlanarScene", "background_level", "fronto_parallel_pose"]
 R_DOWN = np.diag([1.0, -1.0, -1.0])
 #: Rays closer than this to parallel to the plane (rad) see the background (PlanarScene._toward_plane).
 PARALLEL = 1e-6
+#: The image size of a PlanarScene given none: (width, height) px.
+DEFAULT_SIZE = (320, 240)
 
 
 def fronto_parallel_pose(height: float, x: float = 0.0, y: float = 0.0) -> np.ndarray:
@@ -27,6 +29,18 @@ def fronto_parallel_pose(height: float, x: float = 0.0, y: float = 0.0) -> np.nd
     t[:3, :3] = R_DOWN
     t[:3, 3] = (x, y, as_positive(height, "height"))
     return t
+
+
+def _image_size(size, camera: CameraIntrinsics) -> tuple[int, int]:
+    """``size`` checked, or DEFAULT_SIZE for a camera centred on it; a ValueError for another
+    camera without a size (a from_fovy camera of 640 x 480 would see a corner of a 320 x 240 image)."""
+    if size is not None:
+        return as_image_size(size)
+    w, h = DEFAULT_SIZE
+    if abs(camera.u0 - (w - 1) / 2) > 0.5 or abs(camera.v0 - (h - 1) / 2) > 0.5:
+        raise ValueError(f"size: the camera's principal point ({camera.u0:g}, {camera.v0:g}) is not the centre of "
+                         f"the default {w} x {h} image; give the image size, size=(width, height)")
+    return DEFAULT_SIZE
 
 
 class PlanarScene:
@@ -40,7 +54,8 @@ class PlanarScene:
         Metric width of the texture on the plane (its height follows, square texels).
     camera : CameraIntrinsics
     size : (width, height)
-        Image size in pixels.
+        Image size in pixels; by default 320 x 240, for a camera whose principal point is
+        within half a pixel of that image's centre (any other camera names its image size).
     interpolation : int
         OpenCV interpolation flag (bilinear by default).
     background : "mean", "black" or float
@@ -55,15 +70,15 @@ class PlanarScene:
         texture,
         width_m: float,
         camera: CameraIntrinsics,
-        size: tuple[int, int] = (320, 240),
+        size: tuple[int, int] | None = None,
         interpolation: int = cv2.INTER_LINEAR,
         background="mean",
     ) -> None:
         self.texture = as_image(texture, "texture")
         self.background = background_level(background, self.texture)
         self.width_m = as_positive(width_m, "width_m")
-        self.camera = camera
-        self.size = as_image_size(size)
+        self.camera = as_camera(camera)
+        self.size = _image_size(size, self.camera)
         self.interpolation = interpolation
         ht, wt = self.texture.shape
         self.height_m = self.width_m * ht / wt
