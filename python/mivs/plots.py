@@ -23,9 +23,20 @@ def cost_label(method: str) -> str:
     return laws.get(method).cost_label if method in laws.names() else "cost"
 
 
-def plot_history(h: dict, method: str, path) -> Path:
+def _switch_times(events, dt) -> list[float]:
+    """When the law changed what its cost measures: a level of the mi law (``switch_iterations``)
+    or the hand-over to MI (``switch_iteration``); the cost of velocity call k (from 1) is at (k - 1) dt."""
+    events = events or {}
+    calls = list(events.get("switch_iterations", []))
+    if events.get("switch_iteration") is not None:
+        calls.append(events["switch_iteration"])
+    return [(k - 1) * dt for k in sorted(set(calls))]
+
+
+def plot_history(h: dict, method: str, path, events=None) -> Path:
     """Fig. 5 style, from a task's history (result.json): translation error components,
-    rotation error, velocities, and the law's cost (MI or SSD)."""
+    rotation error, velocities, and the law's cost (MI or SSD), with dotted lines where the
+    law switched (``events``: result.json's), which is where its cost jumps."""
     plt = _pyplot()
     comp = np.array(h["error_components"])
     t = np.arange(len(comp)) * h["dt"]
@@ -50,6 +61,10 @@ def plot_history(h: dict, method: str, path) -> Path:
     ax[1, 0].set(title="camera velocity", xlabel="time (s)")
     if h["cost"]:
         ax[1, 1].plot(t[: len(h["cost"])], h["cost"])
+        for i, ts in enumerate(_switch_times(events, h["dt"])):
+            ax[1, 1].axvline(ts, color="0.55", ls=":", lw=1, label=None if i else "the law switched")
+        if events and _switch_times(events, h["dt"]):
+            ax[1, 1].legend(fontsize=8)
     ax[1, 1].set(title=cost_label(method), xlabel="time (s)")
     fig.suptitle(f"{method}: {'converged' if h['converged'] else 'not converged'} ({h['reason']}); "
                  f"final {h['error_t_m'][-1] * 1e3:.3g} mm, {h['error_r_deg'][-1]:.3g} deg")

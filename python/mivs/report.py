@@ -59,7 +59,7 @@ def write_run(out: TaskOutcome, directory) -> Path:
         cv2.imwrite(str(d / f"{name}.png"), image.astype("uint8"))
     cv2.imwrite(str(d / "error_initial.png"), error_image(out.initial, out.desired))
     cv2.imwrite(str(d / "error_final.png"), error_image(out.final, out.desired))
-    plot_history(h, out.config.method, d / "errors.png")
+    plot_history(h, out.config.method, d / "errors.png", out.summary.events)
     return path
 
 
@@ -143,7 +143,7 @@ def figures_from(sources, out_dir) -> list:
             data = _read_json(d / "result.json")
             if isinstance(data, dict) and "history" in data:
                 made.append(_figure_of(d / "result.json", plot_history, data["history"], data.get("method", "mi"),
-                                       Path(out_dir) / f"fig5_{tag}.png"))
+                                       Path(out_dir) / f"fig5_{tag}.png", data.get("events")))
                 found = True
         if (d / "summary.json").is_file():
             made.append(_figure_of(d / "summary.json", plot_comparison_summary, _read_json(d / "summary.json"),

@@ -28,6 +28,31 @@ def test_mi_converges_on_the_nominal_task_through_every_level():
     assert len(s["events"]["switch_iterations"]) == len(coarse_to_fine_sigmas(320)) - 1
 
 
+def test_errors_png_marks_the_switches_where_the_cost_changes_level(reference, tmp_path):
+    """plot_history's dotted lines: at the time of the first cost of each new level (the cost
+    of velocity call k, counted from 1, is at (k - 1) dt), the SIFT-to-MI hand-over included."""
+    from mivs.plots import _switch_times, plot_history
+    from mivs.servo import StopRule, servo_loop
+
+    scene, cam, w_T_cd = reference
+    law = mivs.CoarseToFineServo(scene.render(w_T_cd), cam, gain=0.8)
+    levels = []
+
+    def cost(image):
+        levels.append(law.level)
+        return law.cost(image)
+
+    start = mivs.pose_from_offset(w_T_cd, PAPER_TASKS["nominal"])
+    res = servo_loop(scene.render, law, start, w_T_cd, dt=0.04, stop=StopRule(max_iter=40), cost=cost)
+    changed = [0.04 * i for i in range(1, len(levels)) if levels[i] != levels[i - 1]]
+    assert changed and _switch_times(law.events(), 0.04) == pytest.approx(changed)
+    assert _switch_times({"switch_iteration": 7}, 0.5) == [3.0] and _switch_times({}, 0.5) == []
+    h = {"dt": 0.04, "error_components": res.error_components(w_T_cd).tolist(), "error_t_m": res.errors_t,
+         "error_r_deg": res.errors_r, "velocity": res.velocities, "cost": res.costs, "converged": res.converged,
+         "reason": res.reason}
+    assert plot_history(h, "mi", tmp_path / "errors.png", law.events()).stat().st_size > 0
+
+
 def test_mi_converges_where_eq21_as_printed_does_not():
     paper = _run(ZOOM_OUT, distance=DESIRED_DISTANCE, as_printed=True)
     ours = _run(ZOOM_OUT, distance=DESIRED_DISTANCE)
