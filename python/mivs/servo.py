@@ -130,13 +130,14 @@ class StopRule:
             raise ValueError(f"max_iter: expected a positive integer, got {self.max_iter!r}")
         as_count(self.patience, "patience")
         as_flag(self.stop_on_success, "stop_on_success")
-        if int(self.stall_window) < 0:
-            raise ValueError(f"stall_window: expected >= 0 iterations, got {self.stall_window}")
+        if not is_whole(self.stall_window) or self.stall_window < 0:
+            raise ValueError(f"stall_window: expected a whole number >= 0 of iterations, got {self.stall_window!r}")
+        if not self.max_error_t > 0:  # inf: never; NaN would never compare
+            raise ValueError(f"max_error_t: expected a value > 0 (m, inf allowed), got {self.max_error_t!r}")
         if not 0.0 <= self.stall_progress < 1.0:
             raise ValueError(f"stall_progress: expected a fraction in [0, 1), got {self.stall_progress}")
         for name in ("tol_t", "tol_r", "rest_t", "rest_r"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value < 0:
+            if not np.isfinite(value := getattr(self, name)) or value < 0:
                 raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
 
     def success(self, et: float, er: float) -> bool:

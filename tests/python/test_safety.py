@@ -177,6 +177,10 @@ def test_a_run_within_tolerance_at_the_iteration_limit_says_so():
 
 
 @pytest.mark.parametrize(("kw", "match"), [({"stall_window": -1}, "stall_window"),
+                                           ({"stall_window": 2.5}, "stall_window: expected a whole number"),
+                                           ({"stall_window": "50"}, "stall_window: expected a whole number"),
+                                           ({"max_error_t": float("nan")}, "max_error_t: expected a value > 0"),
+                                           ({"max_error_t": 0.0}, "max_error_t: expected a value > 0"),
                                            ({"stall_progress": 1.0}, "stall_progress"),
                                            ({"patience": 0}, "patience: expected a positive integer, got 0"),
                                            ({"patience": 2.5}, "patience: expected a positive integer"),
