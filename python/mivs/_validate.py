@@ -147,11 +147,18 @@ def as_image_size(size) -> tuple[int, int]:
     return int(w), int(h)
 
 
-def as_positive(value, name: str) -> float:
+def as_real(value, name: str, what: str = "a number") -> float:
+    """``value`` as a float, or a ValueError naming ``name`` (a flag, a string or None is no number)."""
+    if isinstance(value, (bool, np.bool_, str)):
+        raise ValueError(f"{name}: expected {what}, got {value!r}")
     try:
-        out = float(value)
+        return float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a positive number, got {value!r}") from None
+        raise ValueError(f"{name}: expected {what}, got {value!r}") from None
+
+
+def as_positive(value, name: str) -> float:
+    out = as_real(value, name, "a positive number")
     if not np.isfinite(out) or out <= 0.0:
         raise ValueError(f"{name}: expected a finite value > 0, got {value}")
     return out

@@ -152,6 +152,8 @@ class CoarseToFineServo:
         ref = as_image(reference, "reference")
         if sigmas is None:
             sigmas = coarse_to_fine_sigmas(ref.shape[1])
+        if np.ndim(sigmas) != 1:
+            raise ValueError(f"sigmas: expected a sequence of prefilter widths (px), got {sigmas!r}")
         sigmas = tuple(as_positive(s, "sigmas") for s in sigmas)
         if len(sigmas) == 0:
             raise ValueError("sigmas: expected at least one prefilter width")

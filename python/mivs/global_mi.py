@@ -98,6 +98,8 @@ class GlobalMIServo:
         self.max_linear = as_positive(max_linear, "max_linear")
         self.max_angular = as_positive(max_angular, "max_angular")
         h, w = self.reference.shape
+        if fine is not None and not all(callable(getattr(fine, f, None)) for f in ("velocity", "cost")):
+            raise ValueError(f"fine: expected a law with velocity(image) and cost(image), got {fine!r}")
         self.fine = fine if fine is not None else CoarseToFineServo(
             self.reference, self.camera, depth=self.depth, gain=self.gain, bins=self.bins,
             sigmas=coarse_to_fine_sigmas(w))

@@ -43,7 +43,7 @@ def collapse_reason(mi: float, reference_mi: float) -> str | None:
 
 
 def _as_damping(value) -> float:
-    out = float(value)
+    out = _validate.as_real(value, "damping", "a finite value >= 0")
     if not (np.isfinite(out) and out >= 0.0):
         raise ValueError(f"damping: expected a finite value >= 0, got {value}")
     return out
@@ -176,6 +176,8 @@ class MIServo:
         # scene: left out, with those lacking a central difference. With halvings, the plain
         # border in reduced px: the edge weighs under 0.2 % in a kept pixel (test_pyramid.py).
         self.border = 1 + -(-(prefilter_size(self.prefilter_sigma) // 2 if self.prefilter else 0) // step)
+        if min(-(-n // step) for n in ref.shape) <= 2 * self.border:  # the kernel's pixels: [border, n - border)
+            raise ValueError(f"prefilter_sigma: no pixel left to compute on inside its border of {self.border} px")
         self.reference = self._filter(ref)  # of shape ceil(shape / 2^n)
         c = self.camera
         self._kernel = _core.MIKernel(

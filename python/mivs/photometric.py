@@ -6,7 +6,7 @@ import numpy as np
 
 from . import _core
 from ._numbers import is_whole
-from ._validate import as_camera, as_choice, as_depth, as_flag, as_image, as_mask, as_positive, same_shape
+from ._validate import as_camera, as_choice, as_depth, as_flag, as_image, as_mask, as_positive, as_real, same_shape
 from .camera import CameraIntrinsics
 from .information import prefilter as _prefilter
 
@@ -137,7 +137,7 @@ class PhotometricServo:
 
 
 def _as_mu(value, name: str) -> float:
-    out = float(value)
+    out = as_real(value, name, "a finite value >= 0")
     if not np.isfinite(out) or out < 0:
         raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
     return out

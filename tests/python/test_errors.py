@@ -356,3 +356,29 @@ def test_photometric_counts_are_named(images, cam, options, match):
 def test_the_protocol_helpers_and_run_case_name_a_bad_argument(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+@pytest.mark.parametrize(("law", "option", "value"), [
+    ("MIServo", "gain", True), ("MIServo", "depth", np.True_), ("MIServo", "prefilter_sigma", "2"),
+    ("MIServo", "damping", None), ("MIServo", "damping", [1, 2]), ("CoarseToFineServo", "switch_ratio", True),
+    ("CoarseToFineServo", "damping", None), ("CoarseToFineServo", "sigmas", 2.5), ("PhotometricServo", "mu", None),
+    ("PhotometricServo", "mu_final", [1, 2]), ("PhotometricServo", "gain", True), ("GlobalMIServo", "dt", True),
+])
+def test_a_number_given_as_a_flag_a_string_none_or_a_list_is_refused_by_name(images, cam, law, option, value):
+    _, reference = images  # True was taken as 1, '2' as 2.0; None and lists failed in float() with a TypeError
+    with pytest.raises(ValueError, match=f"{option}: expected"):
+        getattr(mivs, law)(reference, cam, **{option: value})
+
+
+def test_a_prefilter_wider_than_the_image_allows_is_refused_before_it_runs(images, cam):
+    _, reference = images  # 1e9 px made OpenCV fail on the kernel's size
+    for sigma in (4.0, 1e9):
+        with pytest.raises(ValueError, match=r"prefilter_sigma: no pixel left to compute on inside its border"):
+            mivs.MIServo(reference, cam, prefilter_sigma=sigma)
+    assert mivs.MIServo(reference, cam).border == 3  # the paper's 5x5 Gaussian: 2 px, + 1 for the gradient
+
+
+def test_a_fine_law_that_is_no_law_is_refused(images, cam):
+    _, reference = images  # an AttributeError at the hand-over, after the global search
+    with pytest.raises(ValueError, match="fine: expected a law with velocity"):
+        mivs.GlobalMIServo(reference, cam, fine="mi")
