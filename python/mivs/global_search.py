@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ._validate import as_bins, as_count, as_positive
+from ._validate import as_bins, as_count, as_positive, as_real
 from .camera import CameraIntrinsics
 from .geometry import expm_twist
 
@@ -143,14 +143,14 @@ class GlobalSearch:
     keeps: tuple = (1024, 128, 16, 2)  # candidates kept by each of the four refinement stages
 
     def __post_init__(self) -> None:
-        if self.objective not in OBJECTIVES:
+        if not isinstance(self.objective, str) or self.objective not in OBJECTIVES:
             raise ValueError(f"objective: expected one of {', '.join(OBJECTIVES)}, got {self.objective!r}")
         as_bins(self.bins)
         for name in ("max_tilt", "tilt_step", "roll_step", "shift_step", "shift_extent", "view_extent"):
             as_positive(getattr(self, name), name)
         for name in ("view_points", "coarse_width"):
             as_count(getattr(self, name), name)
-        if not 0.0 <= self.min_overlap <= 1.0:  # also refuses NaN
+        if not 0.0 <= as_real(self.min_overlap, "min_overlap", "a fraction in [0, 1]") <= 1.0:  # also refuses NaN
             raise ValueError(f"min_overlap: expected a fraction in [0, 1], got {self.min_overlap}")
         try:
             distances = np.asarray(self.distances, dtype=float)

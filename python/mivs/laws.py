@@ -89,7 +89,7 @@ def names() -> tuple[str, ...]:
 
 
 def get(name: str) -> Method:
-    if name not in _REGISTRY:
+    if not isinstance(name, str) or name not in _REGISTRY:
         raise ValueError(f"method: expected one of {', '.join(map(repr, _REGISTRY))}, got {name!r}")
     return _REGISTRY[name]
 

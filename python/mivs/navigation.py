@@ -30,6 +30,8 @@ from .tasks import TaskConfig, _texture_array
 __all__ = ["NavigationConfig", "learn_path", "path_positions", "run_navigation"]
 
 PATHS = ("line", "square", "circle")
+#: The most reference images a path takes (more is a mistake in its size or spacing).
+MAX_REFERENCES = 10_000
 NAVIGATION_METHODS = ("mi", "ssd", "mi-global")
 RENDERERS = ("planar", "mujoco")
 
@@ -104,6 +106,9 @@ def _resample(pts: np.ndarray, spacing: float) -> np.ndarray:
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     n = max(2, int(round(s[-1] / as_positive(spacing, "spacing"))) + 1)
+    if n > MAX_REFERENCES:
+        raise ValueError(f"spacing: a path of {s[-1]:.3g} m every {spacing:g} m needs {n} reference images, "
+                         f"more than {MAX_REFERENCES}")
     t = np.linspace(0.0, s[-1], n)
     return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], 1)
 

@@ -24,10 +24,7 @@ __all__ = ["PAPER_TASKS", "desired_pose", "look_at_start", "parse_start", "view_
 
 def parse_start(text) -> tuple[float, ...]:
     """'tx ty tz rx ry rz' (m, deg) -> 6 floats; raises ValueError naming --start."""
-    if isinstance(text, str):
-        parts = text.replace(",", " ").split()
-    else:
-        parts = list(text)
+    parts = text.replace(",", " ").split() if isinstance(text, str) else text
     try:
         values = tuple(float(p) for p in parts)
     except (TypeError, ValueError):

@@ -16,7 +16,7 @@ from enum import Enum
 import numpy as np
 
 from ._numbers import is_whole
-from ._validate import as_count, as_flag, as_pose, as_positive
+from ._validate import as_count, as_flag, as_pose, as_positive, as_real
 from .geometry import _expm, _pose_error, _relative_error
 
 __all__ = ["Safety", "ServoResult", "Status", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]
@@ -72,8 +72,7 @@ class Safety:
 
     def __post_init__(self) -> None:
         for name in ("max_linear", "max_angular"):
-            value = getattr(self, name)
-            if not value > 0:
+            if not as_real(value := getattr(self, name), name, "a value > 0 (inf allowed)") > 0:
                 raise ValueError(f"{name}: expected a value > 0, got {value}")
         if self.workspace is not None:
             try:
@@ -132,12 +131,12 @@ class StopRule:
         as_flag(self.stop_on_success, "stop_on_success")
         if not is_whole(self.stall_window) or self.stall_window < 0:
             raise ValueError(f"stall_window: expected a whole number >= 0 of iterations, got {self.stall_window!r}")
-        if not self.max_error_t > 0:  # inf: never; NaN would never compare
+        if not as_real(self.max_error_t, "max_error_t", "a value > 0 (m, inf allowed)") > 0:  # NaN never compares
             raise ValueError(f"max_error_t: expected a value > 0 (m, inf allowed), got {self.max_error_t!r}")
-        if not 0.0 <= self.stall_progress < 1.0:
+        if not 0.0 <= as_real(self.stall_progress, "stall_progress", "a fraction in [0, 1)") < 1.0:
             raise ValueError(f"stall_progress: expected a fraction in [0, 1), got {self.stall_progress}")
         for name in ("tol_t", "tol_r", "rest_t", "rest_r"):
-            if not np.isfinite(value := getattr(self, name)) or value < 0:
+            if not np.isfinite(value := as_real(getattr(self, name), name, "a finite value >= 0")) or value < 0:
                 raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
 
     def success(self, et: float, er: float) -> bool:

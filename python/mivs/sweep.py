@@ -113,7 +113,7 @@ class SweepConfig:
 
     def resolved(self, name: str):
         """A protocol setting (size, max_iter, stall_window): the explicit value, else the protocol's."""
-        if self.protocol not in PROTOCOLS:
+        if not isinstance(self.protocol, str) or self.protocol not in PROTOCOLS:
             raise ValueError(f"protocol: expected one of {', '.join(PROTOCOLS)}, got {self.protocol!r}")
         value = getattr(self, name)
         return PROTOCOLS[self.protocol][name] if value is None else value

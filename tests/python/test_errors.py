@@ -1,6 +1,10 @@
 """Bad input: a ValueError (or TypeError) that names the argument, never a crash."""
 
 import mivs
+import mivs.global_search
+import mivs.navigation
+import mivs.sweep
+import mivs.tasks
 import numpy as np
 import pytest
 from conftest import smooth_random_image
@@ -382,3 +386,26 @@ def test_a_fine_law_that_is_no_law_is_refused(images, cam):
     _, reference = images  # an AttributeError at the hand-over, after the global search
     with pytest.raises(ValueError, match="fine: expected a law with velocity"):
         mivs.GlobalMIServo(reference, cam, fine="mi")
+
+
+@pytest.mark.parametrize(("make", "match"), [
+    (lambda: mivs.tasks.TaskConfig(method=["mi"]).validate(), "method: expected one of"),  # unhashable: a TypeError
+    (lambda: mivs.tasks.TaskConfig(start=2.5).validate(), "start: expected 6 numbers"),
+    (lambda: mivs.tasks.TaskConfig(tilt="x").validate(), "tilt: expected an angle"),
+    (lambda: mivs.tasks.TaskConfig(fovy=True).validate(), r"fovy: expected an angle in \(0, 180\)"),
+    (lambda: mivs.tasks.TaskConfig(fovy=200.0).validate(), r"fovy: expected an angle in \(0, 180\) deg, got 200"),
+    (lambda: mivs.tasks.TaskConfig(mu=None).validate(), "mu: expected a finite value >= 0"),
+    (lambda: mivs.tasks.TaskConfig(mu=float("nan")).validate(), "mu: expected a finite value >= 0"),
+    (lambda: mivs.tasks.TaskConfig(diverge_factor=float("nan")).validate(), "diverge_factor: expected"),
+    (lambda: mivs.sweep.SweepConfig(protocol=["paper"]).validate(), "protocol: expected one of"),
+    (lambda: mivs.navigation.NavigationConfig(rest_t="x").validate(), "rest_t: expected"),
+    (lambda: mivs.navigation.NavigationConfig(size=1e9).validate(), "spacing: a path of 1e[+]09 m .* more than 10000"),
+    (lambda: mivs.global_search.GlobalSearch(min_overlap=None), "min_overlap: expected a fraction"),
+    (lambda: mivs.global_search.GlobalSearch(objective=["mi"]), "objective: expected one of"),
+    (lambda: mivs.servo.Safety(max_linear=None), "max_linear: expected a value > 0"),
+    (lambda: mivs.servo.StopRule(tol_t="x"), "tol_t: expected a finite value >= 0"),
+    (lambda: mivs.servo.StopRule(stall_progress=None), r"stall_progress: expected a fraction in \[0, 1\)"),
+])
+def test_a_configuration_names_a_setting_of_the_wrong_kind(make, match):  # each was a TypeError (or MemoryError)
+    with pytest.raises(ValueError, match=match):
+        make()
