@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._numbers import is_whole
+from ._numbers import is_real, is_whole
 
 __all__ = ["CameraIntrinsics"]
 
@@ -63,10 +63,7 @@ class CameraIntrinsics:
         This is MuJoCo's camera model: py = (height / 2) / tan(fovy / 2),
         u0 = (width - 1) / 2, v0 = (height - 1) / 2.
         """
-        try:
-            fovy = float(fovy_deg)
-        except (TypeError, ValueError):
-            fovy = math.nan
+        fovy = float(fovy_deg) if is_real(fovy_deg) else math.nan  # not True, '60' or None
         if not 0.0 < fovy < 180.0:
             raise ValueError(f"fovy_deg: expected a value in (0, 180), got {fovy_deg!r}")
         for name, n in (("width", width), ("height", height)):

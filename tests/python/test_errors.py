@@ -3,6 +3,7 @@
 import mivs
 import mivs.global_search
 import mivs.navigation
+import mivs.sim
 import mivs.sweep
 import mivs.tasks
 import numpy as np
@@ -405,6 +406,9 @@ def test_a_fine_law_that_is_no_law_is_refused(images, cam):
     (lambda: mivs.servo.Safety(max_linear=None), "max_linear: expected a value > 0"),
     (lambda: mivs.servo.StopRule(tol_t="x"), "tol_t: expected a finite value >= 0"),
     (lambda: mivs.servo.StopRule(stall_progress=None), r"stall_progress: expected a fraction in \[0, 1\)"),
+    (lambda: mivs.CameraIntrinsics.from_fovy(True, 32, 24), r"fovy_deg: expected a value in \(0, 180\), got True"),
+    (lambda: mivs.sim.PlanarScene(np.ones((8, 8)), 1.0, mivs.CameraIntrinsics.from_fovy(60, 32, 24), size=(32, 24),
+                                  background=None), "background: expected 'mean', 'black' or a grey level"),
 ])
 def test_a_configuration_names_a_setting_of_the_wrong_kind(make, match):  # each was a TypeError (or MemoryError)
     with pytest.raises(ValueError, match=match):

@@ -9,7 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .._validate import as_camera, as_image, as_image_size, as_pose, as_positive
+from .._validate import as_camera, as_image, as_image_size, as_pose, as_positive, as_real
 from ..camera import CameraIntrinsics
 
 __all__ = ["PlanarScene", "background_level", "fronto_parallel_pose"]
@@ -175,7 +175,7 @@ def background_level(background, texture: np.ndarray) -> float:
         if background not in ("mean", "black"):
             raise ValueError(f"background: expected 'mean', 'black' or a grey level, got {background!r}")
         return float(np.mean(texture)) if background == "mean" else 0.0
-    value = float(background)
+    value = as_real(background, "background", "'mean', 'black' or a grey level in [0, 255]")
     if not 0.0 <= value <= 255.0:
         raise ValueError(f"background: expected a grey level in [0, 255], got {background}")
     return value
