@@ -89,7 +89,7 @@ def path_positions(cfg: NavigationConfig) -> np.ndarray:
             raise ValueError(f"path: {p} is not a file of 'x y' lines") from None
         if pts.shape[1] != 2 or len(pts) < 2 or not np.isfinite(pts).all():
             raise ValueError(f"path: {p} must hold at least two finite 'x y' lines")
-        return _resample(pts, cfg.spacing)
+        return _resample(pts, cfg.spacing, "path")
     s = as_positive(cfg.size, "size")
     if cfg.path == "line":
         corners = np.array([[-s / 2, 0.0], [s / 2, 0.0]])
@@ -99,16 +99,17 @@ def path_positions(cfg: NavigationConfig) -> np.ndarray:
     else:
         a = np.linspace(0, 2 * np.pi, 181)
         corners = np.stack([s / 2 * np.cos(a), s / 2 * np.sin(a)], 1)
-    return _resample(corners, cfg.spacing)
+    return _resample(corners, cfg.spacing, "size")
 
 
-def _resample(pts: np.ndarray, spacing: float) -> np.ndarray:
+def _resample(pts: np.ndarray, spacing: float, length: str) -> np.ndarray:
+    """``pts`` every ``spacing`` m; ``length``: the setting that made the path this long."""
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     n = max(2, int(round(s[-1] / as_positive(spacing, "spacing"))) + 1)
     if n > MAX_REFERENCES:
-        raise ValueError(f"spacing: a path of {s[-1]:.3g} m every {spacing:g} m needs {n} reference images, "
-                         f"more than {MAX_REFERENCES}")
+        raise ValueError(f"{length}, spacing: a path of {s[-1]:.3g} m every {spacing:g} m needs {n} reference "
+                         f"images, more than {MAX_REFERENCES}")
     t = np.linspace(0.0, s[-1], n)
     return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], 1)
 

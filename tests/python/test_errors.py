@@ -400,7 +400,7 @@ def test_a_fine_law_that_is_no_law_is_refused(images, cam):
     (lambda: mivs.tasks.TaskConfig(diverge_factor=float("nan")).validate(), "diverge_factor: expected"),
     (lambda: mivs.sweep.SweepConfig(protocol=["paper"]).validate(), "protocol: expected one of"),
     (lambda: mivs.navigation.NavigationConfig(rest_t="x").validate(), "rest_t: expected"),
-    (lambda: mivs.navigation.NavigationConfig(size=1e9).validate(), "spacing: a path of 1e[+]09 m .* more than 10000"),
+    (lambda: mivs.navigation.NavigationConfig(size=1e9).validate(), "size, spacing: a path of 1e.09 m .* than 10000"),
     (lambda: mivs.global_search.GlobalSearch(min_overlap=None), "min_overlap: expected a fraction"),
     (lambda: mivs.global_search.GlobalSearch(objective=["mi"]), "objective: expected one of"),
     (lambda: mivs.servo.Safety(max_linear=None), "max_linear: expected a value > 0"),

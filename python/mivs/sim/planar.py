@@ -9,6 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from .._numbers import is_whole
 from .._validate import as_camera, as_image, as_image_size, as_pose, as_positive, as_real
 from ..camera import CameraIntrinsics
 
@@ -21,6 +22,9 @@ R_DOWN = np.diag([1.0, -1.0, -1.0])
 PARALLEL = 1e-6
 #: The image size of a PlanarScene given none: (width, height) px.
 DEFAULT_SIZE = (320, 240)
+#: The interpolations of cv2.remap a PlanarScene takes.
+INTERPOLATIONS = {cv2.INTER_NEAREST: "INTER_NEAREST", cv2.INTER_LINEAR: "INTER_LINEAR", cv2.INTER_CUBIC: "INTER_CUBIC",
+                  cv2.INTER_LANCZOS4: "INTER_LANCZOS4"}
 
 
 def fronto_parallel_pose(height: float, x: float = 0.0, y: float = 0.0) -> np.ndarray:
@@ -79,7 +83,10 @@ class PlanarScene:
         self.width_m = as_positive(width_m, "width_m")
         self.camera = as_camera(camera)
         self.size = _image_size(size, self.camera)
-        self.interpolation = interpolation
+        if not (is_whole(interpolation) and int(interpolation) in INTERPOLATIONS):
+            raise ValueError(f"interpolation: expected one of cv2.{', cv2.'.join(INTERPOLATIONS.values())}, "
+                             f"got {interpolation!r}")
+        self.interpolation = int(interpolation)
         ht, wt = self.texture.shape
         self.height_m = self.width_m * ht / wt
         # plane (x, y, 1) -> texture pixel (column, row)
