@@ -68,10 +68,13 @@ def _run(args, cfg) -> int:
 
     out_dir = _out_dir(args.out)
     report, done = _progress()
-    sys.stderr.write(f"mivs: {cfg.method} servo, {cfg.renderer} renderer, scene {cfg.scene}, "
-                     f"perturbation {cfg.perturb}\n")
+
+    def start():  # once the law is built: a refused reference is the one line of the error
+        sys.stderr.write(f"mivs: {cfg.method} servo, {cfg.renderer} renderer, scene {cfg.scene}, "
+                         f"perturbation {cfg.perturb}\n")
+
     try:
-        outcome = run_to(cfg, out_dir, video=args.video, progress=report)
+        outcome = run_to(cfg, out_dir, video=args.video, progress=report, on_start=start)
     finally:
         done()
     s = outcome.summary
@@ -155,13 +158,15 @@ def _navigate(args) -> int:
                            method=args.method, renderer=args.renderer).validate()
     out_dir = _out_dir(args.out)
     n = len(path_positions(cfg))
-    sys.stderr.write(f"mivs: learning {n} reference images over {args.learn_texture}, replaying over "
-                     f"{args.texture} with {args.method}\n")
+
+    def start():  # once the first reference's law is built
+        sys.stderr.write(f"mivs: learnt {n} reference images over {args.learn_texture}, replaying over "
+                         f"{args.texture} with {args.method}\n")
 
     def progress(k, total, err):
         sys.stderr.write(f"  reference {k}/{total}: error at switch {err * 1e3:.1f} mm\n")
 
-    summary = run_navigation(cfg, progress=progress)
+    summary = run_navigation(cfg, progress=progress, on_start=start)
     write_navigation(summary, out_dir)
     plot_navigation(summary, out_dir / "navigation.png")
     print(f"{'converged' if summary['converged'] else 'did not converge'}: {summary['completed_references']}/"
@@ -192,13 +197,14 @@ def _compare(args) -> int:
     from . import laws
     from .plots import plot_comparison
     from .report import comparison_table, write_comparison
-    from .tasks import PAPER_TASKS, TaskConfig, check_task, run_comparison, task_stop
+    from .tasks import PAPER_TASKS, TaskConfig, check_reference, check_task, run_comparison, task_stop
 
     cfg = TaskConfig(texture=args.texture, perturb=args.perturb, renderer=args.renderer,
                      start=args.start if args.start is not None else PAPER_TASKS["nominal"],
                      stop=task_stop(max_iter=args.max_iter), as_printed=args.as_printed, debias=args.debias,
                      background=args.background, **task_options(args, TaskConfig))
     check_task(cfg)
+    check_reference(cfg)  # the first law's refusal of the reference: one line, before the header
     out_dir = _out_dir(args.out)
     methods = laws.names()
     sys.stderr.write(f"mivs: comparing {', '.join(methods)} ({cfg.renderer}, perturbation {cfg.perturb})\n")

@@ -138,9 +138,10 @@ def learn_path(cfg: NavigationConfig, camera: CameraIntrinsics):
     return poses, images
 
 
-def run_navigation(cfg: NavigationConfig, progress=None) -> dict:
+def run_navigation(cfg: NavigationConfig, progress=None, on_start=None) -> dict:
     """Learns the path on one texture and replays it on the other; a JSON-ready summary
-    with ``"trajectory"`` (camera centres) and per-reference records."""
+    with ``"trajectory"`` (camera centres) and per-reference records. ``on_start()`` once the
+    first reference's law is built; ``progress(k, n, error_m)`` after each reference."""
     cfg.validate()
     camera = CameraIntrinsics.from_fovy(60.0, 320, 240)
     poses, refs = learn_path(cfg, camera)
@@ -157,6 +158,8 @@ def run_navigation(cfg: NavigationConfig, progress=None) -> dict:
                 law = MIServo(ref, camera, depth=cfg.height, bins=cfg.bins, gain=cfg.gain)
                 if cfg.method == "mi-global" and k == 0:  # where the camera may start anywhere
                     law = GlobalMIServo(ref, camera, depth=cfg.height, gain=cfg.gain, fine=law, dt=cfg.dt)
+            if k == 0 and on_start is not None:
+                on_start()
             stop = StopRule(max_iter=cfg.max_iter_last if last else cfg.max_iter_per_reference, tol_t=0.0,
                             tol_r=0.0, stop_on_success=False, rest_t=cfg.rest_t, rest_r=cfg.rest_r,
                             patience=cfg.patience)

@@ -63,9 +63,9 @@ def write_run(out: TaskOutcome, directory) -> Path:
     return path
 
 
-def run_to(cfg: TaskConfig, directory, *, video: bool = False, progress=None) -> TaskOutcome:
-    """Runs one task (``run_task``) and writes its outputs into ``directory`` (``write_run``);
-    with ``video``, video.mp4 of the camera view beside its error image, 25 frames/s."""
+def run_to(cfg: TaskConfig, directory, *, video: bool = False, progress=None, on_start=None) -> TaskOutcome:
+    """Runs one task (``run_task``, with its ``progress`` and ``on_start``) and writes its outputs into
+    ``directory`` (``write_run``); with ``video``, video.mp4 of the camera view beside its error image, 25 frames/s."""
     import cv2
 
     d = Path(directory)
@@ -79,7 +79,7 @@ def run_to(cfg: TaskConfig, directory, *, video: bool = False, progress=None) ->
         writer.write(cv2.hconcat([img.astype("uint8"), error_image(img, ref)]))
 
     try:
-        outcome = run_task(cfg, progress=progress, on_frame=on_frame if writer is not None else None)
+        outcome = run_task(cfg, progress=progress, on_frame=on_frame if writer is not None else None, on_start=on_start)
     finally:
         if writer is not None:
             writer.release()

@@ -266,8 +266,8 @@ def check_reference(cfg: TaskConfig) -> None:
         sim.close()
 
 
-def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
-    """Runs one positioning task.
+def run_task(cfg: TaskConfig, progress=None, on_frame=None, on_start=None) -> TaskOutcome:
+    """Runs one positioning task; ``on_start()`` once its law is built, before the first step.
 
     Raises
     ------
@@ -279,6 +279,8 @@ def run_task(cfg: TaskConfig, progress=None, on_frame=None) -> TaskOutcome:
     sim = task_scene(cfg, texture, camera)
     try:
         desired, law = _law(cfg, sim, camera, w_T_cd)
+        if on_start is not None:
+            on_start()
         pose0 = sim.start(w_T_c0)
         frames = {}
 

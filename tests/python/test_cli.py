@@ -70,6 +70,8 @@ def test_a_diverging_task_is_a_result_not_an_error(tmp_path):
         (["sweep", "--size", "320by240", "--grid", "1"], "size"),
         (["sweep", "--size", "4x4", "--grid", "1"], "size"),
         (["sweep", "--size", "8x8", "--grid", "1"], "reference: too little texture"),  # once, not in every task
+        (["servo", "--prefilter-sigma", "1e9", "--renderer", "planar"], "prefilter_sigma: no pixel left"),
+        (["compare", "--prefilter-sigma", "1e9", "--renderer", "planar"], "prefilter_sigma: no pixel left"),
         (["servo", "--bins", "3", "--renderer", "planar"], "bins"),
         (["servo", "--prefilter-sigma", "-1", "--renderer", "planar"], "prefilter_sigma"),
         (["servo", "--method", "ssd", "--hessian", "current", "--renderer", "planar"], "law_options"),

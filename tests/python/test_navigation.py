@@ -2,6 +2,7 @@
 
 import json
 
+import cv2
 import mivs
 import numpy as np
 import pytest
@@ -68,6 +69,10 @@ def test_navigate_cli_writes_its_outputs(tmp_path, capsys):
     assert main(["navigate", "--learn-texture", "nope", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err  # one line, and no "learning ..." progress before it
     assert err.startswith("mivs: error: learn_texture: no such file: nope") and err.count("\n") == 1
+    cv2.imwrite(str(tmp_path / "blank.png"), np.full((64, 64), 128, np.uint8))
+    assert main(["navigate", "--learn-texture", str(tmp_path / "blank.png"), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err  # the first reference refused: one line, the header not printed
+    assert err.startswith("mivs: error: reference: too little texture") and err.count("\n") == 1
 
 
 @pytest.mark.sim
