@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import socket
 
 import numpy as np
 
@@ -162,6 +163,20 @@ def as_positive(value, name: str) -> float:
     if not np.isfinite(out) or out <= 0.0:
         raise ValueError(f"{name}: expected a finite value > 0, got {value}")
     return out
+
+
+def as_ray_address(address):
+    """``address`` for ray.init: None, "auto" or "local" as they are, else HOST:PORT (or
+    ray://HOST:PORT) where something answers within 5 s; ray.init retries an address where
+    nothing answers for minutes."""
+    if address in (None, "auto", "local"):
+        return address
+    host, _, port = str(address).removeprefix("ray://").rpartition(":")
+    try:
+        socket.create_connection((host, int(port)), timeout=5.0).close()
+    except (OSError, ValueError) as exc:  # ValueError: no port number
+        raise ValueError(f"address: no Ray cluster answers at {address!r} ({exc})") from None
+    return address
 
 
 def as_depth(value) -> float:

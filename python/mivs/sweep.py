@@ -24,7 +24,7 @@ import numpy as np
 
 from . import laws
 from ._numbers import is_whole
-from ._validate import as_count, as_image_size, as_positive, as_seed
+from ._validate import as_choice, as_count, as_image_size, as_positive, as_ray_address, as_seed
 from .protocol import desired_pose, start_offset, view_centre
 from .table import (  # noqa: F401 - the sweep's records and tables, published here first
     LOOSE,
@@ -272,8 +272,8 @@ def run_sweep(cfg: SweepConfig, out_dir, *, workers: int = 1, backend: str = "lo
               progress=None) -> dict:
     """Runs (or resumes) a sweep; returns {"results": [...], "table": [...], "bad_lines": [...]}.
     ``progress(done, total)``: once when the checks have passed and the tasks begin, then after each task."""
-    if backend not in ("local", "ray"):
-        raise ValueError(f"backend: expected 'local' or 'ray', got {backend!r}")
+    if as_choice(backend, "backend", ("local", "ray")) == "ray":
+        as_ray_address(address)  # before anything runs: ray.init waits minutes where nothing answers
     if int(workers) < 1:
         raise ValueError(f"workers: expected >= 1, got {workers}")
     tasks = grid_tasks(cfg)  # validates cfg first: nothing is written for a bad one

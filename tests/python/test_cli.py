@@ -79,6 +79,7 @@ def test_a_diverging_task_is_a_result_not_an_error(tmp_path):
         (["servo", "--method", "ssd", "--pyramid", "--renderer", "planar"], "law_options"),
         (["servo", "--as-printed", "--pyramid", "--renderer", "planar"], "no coarse levels to halve"),
         (["sweep", "--bins", "300", "--grid", "1"], "bins"),
+        (["sweep", "--backend", "ray", "--address", "127.0.0.1:1", "--grid", "1"], "address: no Ray cluster answers"),
         (["fly"], "invalid choice"),
     ],
 )

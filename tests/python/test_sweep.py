@@ -251,14 +251,28 @@ def test_ray_backend_gives_the_same_results(tmp_path):
 
 
 def test_a_ray_cluster_that_cannot_be_reached_is_named(tmp_path, monkeypatch):
-    ray = pytest.importorskip("ray")
+    import socket
 
-    def init(**kw):  # what ray.init raises when no cluster answers at the address (after ~20 s)
+    ray = pytest.importorskip("ray")
+    cfg = SweepConfig(grid=1, rz=(0,), max_iter=1)
+    with socket.socket() as closed:  # a port where nothing listens: ray.init would retry it for minutes
+        closed.bind(("127.0.0.1", 0))
+        port = closed.getsockname()[1]
+    with pytest.raises(ValueError, match=f"address: no Ray cluster answers at '127.0.0.1:{port}'"):
+        run_sweep(cfg, tmp_path, backend="ray", address=f"127.0.0.1:{port}")
+    with pytest.raises(ValueError, match="address: no Ray cluster answers at 'head-node'"):  # no port
+        run_sweep(cfg, tmp_path, backend="ray", address="head-node")
+
+    def init(**kw):  # what ray.init raises where something answers that is no Ray cluster
         raise ConnectionError(f"Failed to connect to Ray cluster at {kw['address']}")
 
     monkeypatch.setattr(ray, "init", init)
-    with pytest.raises(ValueError, match="address: Failed to connect to Ray cluster at 10.0.0.1:6379"):
-        run_sweep(SweepConfig(grid=1, rz=(0,), max_iter=1), tmp_path, backend="ray", address="10.0.0.1:6379")
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        address = f"127.0.0.1:{server.getsockname()[1]}"
+        with pytest.raises(ValueError, match=f"address: Failed to connect to Ray cluster at {address}"):
+            run_sweep(cfg, tmp_path, backend="ray", address=address)
 
 
 def test_sweep_cli(tmp_path, capsys):
