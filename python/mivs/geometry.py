@@ -60,6 +60,15 @@ def rotation_angle_deg(r: np.ndarray) -> float:
     return float(np.degrees(np.arccos(c)))
 
 
+def _rotation_vector(r: np.ndarray) -> np.ndarray:
+    """The rotation vector (rad) of a rotation matrix: its axis times its angle."""
+    angle = np.arccos(np.clip((np.trace(r) - 1) / 2, -1, 1))
+    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    if angle < 1e-12:
+        return 0.5 * axis
+    return angle * axis / (2 * np.sin(angle))
+
+
 def pose_error(w_T_c: np.ndarray, w_T_cd: np.ndarray) -> tuple[float, float]:
     """(translation norm in m, rotation angle in deg) between current and desired pose."""
     return _pose_error(as_pose(w_T_c, "w_T_c"), as_pose(w_T_cd, "w_T_cd"))

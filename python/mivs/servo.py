@@ -17,7 +17,7 @@ import numpy as np
 
 from ._numbers import is_whole
 from ._validate import as_count, as_flag, as_pose, as_positive, as_real
-from .geometry import _expm, _pose_error, _relative_error
+from .geometry import _expm, _pose_error, _relative_error, _rotation_vector
 
 __all__ = ["Safety", "ServoResult", "Status", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]
 
@@ -189,14 +189,6 @@ class ServoResult:
         return np.array(out)
 
 
-def _rotation_vector(r: np.ndarray) -> np.ndarray:
-    angle = np.arccos(np.clip((np.trace(r) - 1) / 2, -1, 1))
-    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    if angle < 1e-12:
-        return 0.5 * axis
-    return angle * axis / (2 * np.sin(angle))
-
-
 def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cost=None,
                check=None, progress=None, safety=None) -> ServoResult:
     """Runs one positioning task: render -> law -> velocity -> move, until a stop rule.
@@ -277,6 +269,8 @@ def servo_loop(render, law, w_T_c0, w_T_cd, *, dt=1.0, stop=None, move=None, cos
             return finish(Status.SINGULAR, f"singular control law: {exc}")
         except TaskStopped as exc:  # e.g. a feature-based law without features
             return finish(Status.STOPPED, str(exc))
+        if v.shape != (6,):  # a law of the user's (mivs.laws.register) that returns something else
+            raise ValueError(f"law: velocity(image) must return (vx, vy, vz, wx, wy, wz), got shape {v.shape}")
         res.ms_render.append(1e3 * (t1 - t0))
         res.ms_kernel.append(1e3 * (time.perf_counter() - t1))
         c = float(cost(image)) if cost is not None else float("nan")

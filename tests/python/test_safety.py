@@ -73,6 +73,12 @@ def test_non_finite_values_stop_the_task_with_a_reason(law, cost, reason, tmp_pa
         assert plot_history(h, "a law", tmp_path / "errors.png").stat().st_size > 0
 
 
+@pytest.mark.parametrize("v", [np.zeros(5), np.zeros(7), np.zeros((2, 3)), 3.0])
+def test_a_law_that_returns_no_twist_is_named(v):  # a user's law: a reshape or an IndexError from inside
+    with pytest.raises(ValueError, match=r"law: velocity\(image\) must return \(vx, vy, vz, wx, wy, wz\), got shape"):
+        _run(ConstantLaw(v))
+
+
 def _rss_mib():
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * 4096 / 2**20
