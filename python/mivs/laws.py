@@ -141,8 +141,13 @@ def build(task, reference, camera, depth_map=None):
     method = get(task.method)
     check_options(method, task.law_options, single_level=single_level(task))
     if method.needs_depth_map:
-        return method.build(task, reference, camera, depth_map=depth_map)
-    return method.build(task, reference, camera)
+        law = method.build(task, reference, camera, depth_map=depth_map)
+    else:
+        law = method.build(task, reference, camera)
+    missing = [f"{f}(image)" for f in ("velocity", "cost") if not callable(getattr(law, f, None))]
+    if missing:  # a registered method of the user's: named here, not an AttributeError in the loop
+        raise ValueError(f"method: {task.method!r} built {law!r}, which has no {' and no '.join(missing)}")
+    return law
 
 
 def load_plugins(environ=None) -> list[str]:

@@ -124,3 +124,18 @@ def test_the_readme_shows_the_example_law_as_it_is():
     blocks = re.findall(r"```python\n(.*?)```", (EXAMPLE.parents[1] / "README.md").read_text(encoding="utf-8"),
                         flags=re.S)
     assert EXAMPLE.read_text().split('"""', 2)[2].lstrip("\n") in blocks
+
+
+def test_a_registered_method_that_builds_no_law_is_named(monkeypatch):
+    class NoCost:  # velocity but no cost: an AttributeError in the loop before
+        def velocity(self, image):
+            return np.zeros(6)
+
+    monkeypatch.setattr(laws, "_REGISTRY", dict(laws._REGISTRY))  # the registry as it was, after the test
+    laws.register("no-cost", lambda task, ref, camera: NoCost())
+    laws.register("no-law", lambda task, ref, camera: 42)
+    _, cam, ref = _desired()
+    with pytest.raises(ValueError, match=r"method: 'no-cost' built .*, which has no cost\(image\)"):
+        laws.build(TaskConfig(method="no-cost", size=(160, 120)), ref, cam)
+    with pytest.raises(ValueError, match=r"method: .no-law. built 42, which has no velocity\(image\) and no cost"):
+        laws.build(TaskConfig(method="no-law", size=(160, 120)), ref, cam)
