@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ._validate import as_bins, as_count, as_positive, as_real
+from ._validate import as_bins, as_choice, as_count, as_positive, as_real
 from .camera import CameraIntrinsics
 from .geometry import expm_twist
 
@@ -143,8 +143,7 @@ class GlobalSearch:
     keeps: tuple = (1024, 128, 16, 2)  # candidates kept by each of the four refinement stages
 
     def __post_init__(self) -> None:
-        if not isinstance(self.objective, str) or self.objective not in OBJECTIVES:
-            raise ValueError(f"objective: expected one of {', '.join(OBJECTIVES)}, got {self.objective!r}")
+        as_choice(self.objective, "objective", tuple(OBJECTIVES))
         as_bins(self.bins)
         for name in ("max_tilt", "tilt_step", "roll_step", "shift_step", "shift_extent", "view_extent"):
             as_positive(getattr(self, name), name)

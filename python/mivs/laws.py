@@ -89,9 +89,7 @@ def names() -> tuple[str, ...]:
 
 
 def get(name: str) -> Method:
-    if not isinstance(name, str) or name not in _REGISTRY:
-        raise ValueError(f"method: expected one of {', '.join(map(repr, _REGISTRY))}, got {name!r}")
-    return _REGISTRY[name]
+    return _REGISTRY[as_choice(name, "method", tuple(_REGISTRY))]
 
 
 def check_options(method: Method, options: dict, single_level: bool = False) -> None:

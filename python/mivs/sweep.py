@@ -113,10 +113,9 @@ class SweepConfig:
 
     def resolved(self, name: str):
         """A protocol setting (size, max_iter, stall_window): the explicit value, else the protocol's."""
-        if not isinstance(self.protocol, str) or self.protocol not in PROTOCOLS:
-            raise ValueError(f"protocol: expected one of {', '.join(PROTOCOLS)}, got {self.protocol!r}")
+        protocol = PROTOCOLS[as_choice(self.protocol, "protocol", tuple(PROTOCOLS))]
         value = getattr(self, name)
-        return PROTOCOLS[self.protocol][name] if value is None else value
+        return protocol[name] if value is None else value
 
 
 def sample_indices(n: int, sample: int | None, seed: int) -> list[int]:
