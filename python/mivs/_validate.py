@@ -165,6 +165,18 @@ def as_positive(value, name: str) -> float:
     return out
 
 
+def as_nonnegative(value, name: str) -> float:
+    out = as_real(value, name, "a finite value >= 0")
+    if not np.isfinite(out) or out < 0.0:
+        raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
+    return out
+
+
+def missing_methods(law) -> list[str]:
+    """What a law lacks of ``velocity(image)`` and ``cost(image)``."""
+    return [f"{f}(image)" for f in ("velocity", "cost") if not callable(getattr(law, f, None))]
+
+
 def as_ray_address(address):
     """``address`` for ray.init: None, "auto" or "local" as they are, else HOST:PORT (or
     ray://HOST:PORT) where something answers within 5 s; ray.init retries an address where

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from . import _core
-from ._validate import as_bins, as_camera, as_count, as_image, as_positive
+from ._validate import as_bins, as_camera, as_count, as_image, as_positive, missing_methods
 from .camera import CameraIntrinsics
 from .coarse_to_fine import CoarseToFineServo, coarse_to_fine_sigmas
 from .geometry import expm_twist, rotation_angle_deg
@@ -98,7 +98,7 @@ class GlobalMIServo:
         self.max_linear = as_positive(max_linear, "max_linear")
         self.max_angular = as_positive(max_angular, "max_angular")
         h, w = self.reference.shape
-        if fine is not None and not all(callable(getattr(fine, f, None)) for f in ("velocity", "cost")):
+        if fine is not None and missing_methods(fine):
             raise ValueError(f"fine: expected a law with velocity(image) and cost(image), got {fine!r}")
         self.fine = fine if fine is not None else CoarseToFineServo(
             self.reference, self.camera, depth=self.depth, gain=self.gain, bins=self.bins,

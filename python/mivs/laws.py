@@ -24,7 +24,7 @@ from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-from ._validate import as_choice, as_count, as_flag, as_positive
+from ._validate import as_choice, as_count, as_flag, as_positive, missing_methods
 from .baselines import SIMULATED_CONTRAST, SIMULATED_TILTS, HybridServo, SiftServo
 from .coarse_to_fine import AdaptiveGainServo, CoarseToFineServo, coarse_to_fine_sigmas
 from .global_mi import GlobalMIServo
@@ -142,7 +142,7 @@ def build(task, reference, camera, depth_map=None):
         law = method.build(task, reference, camera, depth_map=depth_map)
     else:
         law = method.build(task, reference, camera)
-    missing = [f"{f}(image)" for f in ("velocity", "cost") if not callable(getattr(law, f, None))]
+    missing = missing_methods(law)
     if missing:  # a registered method of the user's: named here, not an AttributeError in the loop
         raise ValueError(f"method: {task.method!r} built {law!r}, which has no {' and no '.join(missing)}")
     return law

@@ -42,13 +42,6 @@ def collapse_reason(mi: float, reference_mi: float) -> str | None:
     return f"MI collapse (MI = {mi:.4f} < {floor:.4f})" if mi < floor else None
 
 
-def _as_damping(value) -> float:
-    out = _validate.as_real(value, "damping", "a finite value >= 0")
-    if not (np.isfinite(out) and out >= 0.0):
-        raise ValueError(f"damping: expected a finite value >= 0, got {value}")
-    return out
-
-
 def _as_depth_map(depth, shape):
     """None for a scalar depth, else a checked float64 (H, W) depth map."""
     if np.ndim(depth) == 0:
@@ -152,7 +145,7 @@ class MIServo:
     ) -> None:
         ref = as_image(reference, "reference")
         self.debias = as_flag(debias, "debias")
-        self.damping = _as_damping(damping)
+        self.damping = _validate.as_nonnegative(damping, "damping")
         self._map = _intensity_map(intensity_range, ref)
         self._mapped: np.ndarray | None = None  # the mapped image before the prefilter (a buffer)
         self.prefilter_sigma = as_positive(prefilter_sigma, "prefilter_sigma")

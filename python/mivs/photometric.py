@@ -6,7 +6,17 @@ import numpy as np
 
 from . import _core
 from ._numbers import is_whole
-from ._validate import as_camera, as_choice, as_depth, as_flag, as_image, as_mask, as_positive, as_real, same_shape
+from ._validate import (
+    as_camera,
+    as_choice,
+    as_depth,
+    as_flag,
+    as_image,
+    as_mask,
+    as_nonnegative,
+    as_positive,
+    same_shape,
+)
 from .camera import CameraIntrinsics
 from .information import prefilter as _prefilter
 
@@ -73,8 +83,8 @@ class PhotometricServo:
         self.camera = as_camera(camera)
         self.depth = as_depth(depth)
         self.gain = as_positive(gain, "gain")
-        self.mu = _as_mu(mu, "mu")
-        self.mu_final = None if mu_final is None else _as_mu(mu_final, "mu_final")
+        self.mu = as_nonnegative(mu, "mu")
+        self.mu_final = None if mu_final is None else as_nonnegative(mu_final, "mu_final")
         if not is_whole(mu_switch) or mu_switch < 0:
             raise ValueError(f"mu_switch: expected an integer >= 0, got {mu_switch!r}")
         self.mu_switch = int(mu_switch)
@@ -134,10 +144,3 @@ class PhotometricServo:
         img = as_image(image, "image", check=self.prefilter)
         same_shape(img, self.reference.shape)
         return _prefilter(img) if self.prefilter else img
-
-
-def _as_mu(value, name: str) -> float:
-    out = as_real(value, name, "a finite value >= 0")
-    if not np.isfinite(out) or out < 0:
-        raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
-    return out

@@ -16,7 +16,7 @@ from enum import Enum
 import numpy as np
 
 from ._numbers import is_whole
-from ._validate import as_count, as_flag, as_pose, as_positive, as_real
+from ._validate import as_count, as_flag, as_nonnegative, as_pose, as_positive, as_real
 from .geometry import _expm, _pose_error, _relative_error, _rotation_vector
 
 __all__ = ["Safety", "ServoResult", "Status", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]
@@ -136,8 +136,7 @@ class StopRule:
         if not 0.0 <= as_real(self.stall_progress, "stall_progress", "a fraction in [0, 1)") < 1.0:
             raise ValueError(f"stall_progress: expected a fraction in [0, 1), got {self.stall_progress}")
         for name in ("tol_t", "tol_r", "rest_t", "rest_r"):
-            if not np.isfinite(value := as_real(getattr(self, name), name, "a finite value >= 0")) or value < 0:
-                raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
+            as_nonnegative(getattr(self, name), name)
 
     def success(self, et: float, er: float) -> bool:
         return et < self.tol_t and er < self.tol_r

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import laws
-from ._validate import as_bins, as_choice, as_flag, as_image_size, as_positive, as_real, as_seed
+from ._validate import as_bins, as_choice, as_flag, as_image_size, as_nonnegative, as_positive, as_real, as_seed
 from .camera import CameraIntrinsics
 from .geometry import pose_error, pose_from_offset
 from .protocol import PAPER_TASKS, desired_pose, parse_start
@@ -109,8 +109,7 @@ class TaskConfig:
             as_flag(self.debias, "debias")
         if not 0.0 < as_real(self.fovy, "fovy", "an angle in (0, 180) deg") < 180.0:
             raise ValueError(f"fovy: expected an angle in (0, 180) deg, got {self.fovy}")
-        if not 0.0 <= as_real(self.mu, "mu", "a finite value >= 0") < math.inf:
-            raise ValueError(f"mu: expected a finite value >= 0, got {self.mu!r}")
+        as_nonnegative(self.mu, "mu")
         if not (np.isfinite(as_real(self.tilt, "tilt", "an angle in degrees")) and abs(self.tilt) <= 60.0):
             raise ValueError(f"tilt: expected an angle within [-60, 60] deg, got {self.tilt}")
         return self
