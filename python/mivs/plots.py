@@ -61,9 +61,10 @@ def plot_history(h: dict, method: str, path, events=None) -> Path:
     ax[1, 0].set(title="camera velocity", xlabel="time (s)")
     if h["cost"]:
         ax[1, 1].plot(t[: len(h["cost"])], h["cost"])
-        for i, ts in enumerate(_switch_times(events, h["dt"])):
+        switches = _switch_times(events, h["dt"])
+        for i, ts in enumerate(switches):
             ax[1, 1].axvline(ts, color="0.55", ls=":", lw=1, label=None if i else "the law switched")
-        if events and _switch_times(events, h["dt"]):
+        if switches:
             ax[1, 1].legend(fontsize=8)
     ax[1, 1].set(title=cost_label(method), xlabel="time (s)")
     fig.suptitle(f"{method}: {'converged' if h['converged'] else 'not converged'} ({h['reason']}); "
