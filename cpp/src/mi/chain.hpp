@@ -3,7 +3,7 @@
 #pragma once
 
 #include "../jacobian_sum.hpp"
-#include "histogram_pass.hpp"
+#include "joint_histogram.hpp"
 #include "row_hessian.hpp"
 #include "scores.hpp"
 
@@ -32,8 +32,15 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   // its place (rank). In place and gathered, not stored back in pixel order: a
   // second buffer of N values made the call's data outgrow the 2 MB L2 of the
   // machine measured (docs/performance.md).
-  const bool grouped = Source::kRowGradient && with_gradient && !with_hessian && n_bins <= kMaxPairBins &&
-                       !bins.rank.empty();
+  const bool pair_scores = Source::kRowGradient && with_gradient && !with_hessian && n_bins <= kMaxPairBins;
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+  // AVX2 builds look every pixel's coefficients up by its pair (no permute across a register
+  // to look them up by fa in a group), so they score the pixels row by row instead.
+  const bool by_pixels = pair_scores;
+#else
+  const bool by_pixels = false;
+#endif
+  const bool grouped = pair_scores && !by_pixels && !bins.rank.empty();
   // The Hessians keep the all-positive sums of the pixel-order pass: their first-order terms
   // divide by p_ij, which the grouped pass's power moments know only to ~1e-18 absolute (for
   // intensities within 1e-7 to 1e-3 of the bin edges, 1.6e-10 relative error in the full
@@ -42,7 +49,14 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   // CameraKernelMatchesTheGenericChainRuleNearBinEdges, to 1e-12 and 1e-11).
   const bool by_groups = !with_hessian && histogram_by_groups(bins, n_bins);
   Scalar* ibar = grouped || by_groups ? scratch(static_cast<std::size_t>(n)) : nullptr;  // then the scores
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+  int* pair_offsets = by_pixels ? int_scratch(static_cast<std::size_t>(n)) : nullptr;
+  Scalar* t_kept = by_pixels ? scratch(static_cast<std::size_t>(n)) : nullptr;
+  const JointHistogram h = by_pixels ? joint_histogram_keeping(src, bins, n_bins, pair_offsets, t_kept)
+                                     : joint_histogram(src, bins, n_bins, ibar);
+#else
   const JointHistogram h = joint_histogram(src, bins, n_bins, ibar);
+#endif
   out.value = mutual_information(h);
   if (!with_gradient) return out;
 
@@ -60,6 +74,23 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
       }
       sum.finish(grad);
     }
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+    if (by_pixels) {
+      const GroupedScores table(g, h);
+      JacobianSum sum = src.jacobian_sum();
+      int longest = 0;
+      for (const PixelRun& run : src.runs()) longest = std::max(longest, run.count);
+      std::vector<Scalar> scores(static_cast<std::size_t>(longest));
+      const std::size_t copy_stride = HistogramPass::copy_stride(n_bins);
+      Eigen::Index k0 = 0;
+      for (const PixelRun& run : src.runs()) {
+        table.run_pixels(pair_offsets + k0, t_kept + k0, run.count, &bins.t[k0], copy_stride, scores.data());
+        src.add_scores(run, k0, scores.data(), nullptr, sum);
+        k0 += run.count;
+      }
+      sum.finish(grad);
+    }
+#endif
   }
   std::vector<RowVector6> dp(with_hessian ? h.joint.size() : 0, RowVector6::Zero());
   Matrix6 second = Matrix6::Zero();  // sum_k (w_k J^T J + s_k K_k), upper triangle
@@ -83,7 +114,7 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
     }
   }
 
-  if (!by_rows && !grouped) {
+  if (!by_rows && !grouped && !by_pixels) {
     Eigen::Index k0 = 0;
     for (const PixelRun& run : src.runs()) {
       const Scalar* values = src.values(run);

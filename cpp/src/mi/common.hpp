@@ -84,5 +84,12 @@ Scalar* scratch(std::size_t n) {
   return buffer.data();
 }
 
+/// scratch() for n ints (a buffer of its own).
+inline int* int_scratch(std::size_t n) {  // inline: only AVX2 builds use it
+  thread_local std::vector<int> buffer;
+  if (buffer.size() < n) buffer.resize(n);
+  return buffer.data();
+}
+
 }  // namespace
 }  // namespace mivs

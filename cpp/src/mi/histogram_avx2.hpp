@@ -13,7 +13,6 @@ namespace {
 inline int HistogramPass::prologue_avx2(const Scalar* values, int m, const int* fb) {
   const int nb = hist_.n_bins;
   const __m256d sc = _mm256_set1_pd(scale_), top = _mm256_set1_pd(nb), zero = _mm256_setzero_pd();
-  const __m256d one = _mm256_set1_pd(1.0);
   const __m128i last = _mm_set1_epi32(nb - 1), nbv = _mm_set1_epi32(nb);
   const __m128i copy = _mm_mullo_epi32(_mm_setr_epi32(0, 1, 2, 3), _mm_set1_epi32(static_cast<int>(copy_stride_)));
   // out_of_range as signed compares: the bits above 255's, -0.0 excepted, with the sign bit flipped
@@ -31,19 +30,48 @@ inline int HistogramPass::prologue_avx2(const Scalar* values, int m, const int* 
     // bin_position: max(0, NaN) is 0, as std::max(0, NaN) there
     const __m256d v = _mm256_min_pd(_mm256_max_pd(_mm256_mul_pd(raw, sc), zero), top);
     const __m128i fa = _mm_min_epi32(_mm256_cvttpd_epi32(v), last);
-    const __m256d t = _mm256_sub_pd(v, _mm256_cvtepi32_pd(fa)), s = _mm256_sub_pd(one, t);
-    const __m256d ss = _mm256_mul_pd(s, s);
-    _mm256_store_pd(u0_ + c, _mm256_mul_pd(ss, s));
-    _mm256_store_pd(u1_ + c, _mm256_mul_pd(ss, t));
-    _mm256_store_pd(u2_ + c, _mm256_mul_pd(_mm256_mul_pd(s, t), t));
-    _mm256_store_pd(u3_ + c, _mm256_mul_pd(_mm256_mul_pd(t, t), t));
-    _mm256_store_pd(ibar_ + c, _mm256_add_pd(_mm256_cvtepi32_pd(fa), t));
+    _mm256_storeu_pd(t_ + c, _mm256_sub_pd(v, _mm256_cvtepi32_pd(fa)));  // add_moments forms the weights
     const __m128i fbv = _mm_loadu_si128(reinterpret_cast<const __m128i*>(fb + c));
     const __m128i fafb = _mm_add_epi32(_mm_mullo_epi32(fa, nbv), fbv);  // fa nb + fb
-    _mm_store_si128(reinterpret_cast<__m128i*>(pair_ + c), _mm_add_epi32(_mm_slli_epi32(fafb, 4), copy));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(pair_ + c), _mm_add_epi32(_mm_slli_epi32(fafb, 4), copy));
   }
   out_of_range_ |= static_cast<std::uint64_t>(!_mm256_testz_si256(bad, bad));
   return c;
+}
+
+inline void HistogramPass::add_moments_avx2(int m, const Scalar* tb) {
+  Scalar* base = partial_;
+  // Both pixels' weights formed in registers from t and t* (rounded as bernstein3 rounds
+  // them), and the 16 products in four rows that pair lane k of u with lane k ^ r of u*
+  // (in-lane and half swaps, no broadcast per weight): finish() puts them back in place.
+  // No weight goes through memory: a store per pixel fewer than broadcasting u's.
+  const __m256d one = _mm256_set1_pd(1.0);
+#pragma GCC unroll 4
+  for (int c = 0; c < m; ++c) {
+    Scalar* sums = base + pair_[c];
+    const __m256d t = _mm256_broadcast_sd(t_ + c), s = _mm256_sub_pd(one, t);
+    // (s s s, s s t, s t t, t t t): (s, s, s, t) (s, s, t, t), then times (s, t, t, t)
+    const __m256d u = _mm256_mul_pd(_mm256_mul_pd(_mm256_blend_pd(s, t, 0b1000), _mm256_blend_pd(s, t, 0b1100)),
+                                    _mm256_blend_pd(s, t, 0b1110));
+    const __m256d tr = _mm256_broadcast_sd(tb + c), sr = _mm256_sub_pd(one, tr);
+    const __m256d a = _mm256_blend_pd(sr, tr, 0b1100), b = _mm256_blend_pd(sr, tr, 0b1010);
+    const __m256d w = _mm256_mul_pd(_mm256_mul_pd(a, a), b);
+    const __m256d w2 = _mm256_permute2f128_pd(w, w, 0x01);  // lane k: w[k ^ 2]
+    _mm256_store_pd(sums, _mm256_fmadd_pd(u, w, _mm256_load_pd(sums)));
+    _mm256_store_pd(sums + 4, _mm256_fmadd_pd(u, _mm256_permute_pd(w, 0b0101), _mm256_load_pd(sums + 4)));
+    _mm256_store_pd(sums + 8, _mm256_fmadd_pd(u, w2, _mm256_load_pd(sums + 8)));
+    _mm256_store_pd(sums + 12, _mm256_fmadd_pd(u, _mm256_permute_pd(w2, 0b0101), _mm256_load_pd(sums + 12)));
+  }
+}
+
+void HistogramPass::to_row_major() {  // not inline: see its declaration
+  for (std::size_t p = 0; p < size_; p += 16) {
+    Scalar sums[16];
+    for (int r = 0; r < 4; ++r) {
+      for (int k = 0; k < 4; ++k) sums[4 * k + (k ^ r)] = partial_[p + 4 * r + k];
+    }
+    std::copy(sums, sums + 16, partial_ + p);
+  }
 }
 
 }  // namespace

@@ -63,6 +63,11 @@ class HistogramPass {
     const Scalar scale = scale_;
     for (int c0 = 0; c0 < count; c0 += kChunk) {
       const int m = std::min(kChunk, count - c0);
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+      // the chunk's offsets and t where keep() asked for them (pixel k0 + c0 on), else here
+      pair_ = kept_pair_ != nullptr ? kept_pair_ + k0 + c0 : pair_buf_;
+      t_ = kept_t_ != nullptr ? kept_t_ + k0 + c0 : t_buf_;
+#endif
       // bin positions and bernstein3 of a chunk of current pixels, SIMD across pixels
       int c = 0;
       int c_left = 0;  // the first pixel whose Ibar the loops below leave for the grouped order
@@ -77,15 +82,27 @@ class HistogramPass {
         const BinPosition a = bin_position(values[c0 + c] * scale, nb);
         const Scalar t = a.t, s = 1.0 - t;
         pair_[c] = 16 * (a.first * nb + bins.first[k0 + c0 + c]) + (c % kCopies) * copy_stride;
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+        t_[c] = t;
+        (void)s;
+#else
         u0_[c] = s * s * s;
         u1_[c] = s * s * t;
         u2_[c] = s * t * t;
         u3_[c] = t * t * t;
         ibar_[c] = a.first + t;  // exact: t = ibar - first has no rounding error
+#endif
       }
       if (grouped != nullptr) {
         const int* place = &bins.rank[k0 + c0];
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+        for (int q = c_left; q < m; ++q) {  // Ibar = first + t, exact
+          const BinPosition a = bin_position(values[c0 + q] * scale, nb);
+          grouped[place[q]] = a.first + a.t;
+        }
+#else
         for (int q = c_left; q < m; ++q) grouped[place[q]] = ibar_[q];
+#endif
       }
       // the moments u u*^T of pair (fa, fb); pixel c into partial sum c mod kCopies
       add_moments(m, &bins.t[k0 + c0]);
@@ -117,6 +134,19 @@ class HistogramPass {
 
 #endif
 
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+  /// From now on add() also leaves pixel k's offset of its moments, 16 (fa nb + fb) plus
+  /// (its place in its run mod kCopies) copy_stride(), in pair[k], and its t in t[k]
+  /// (unaligned arrays of the source's size), for PairScores.
+  void keep(int* pair, Scalar* t) {
+    kept_pair_ = pair;
+    kept_t_ = t;
+  }
+#endif
+
+  /// The distance between the partial sums' copies (the offsets keep() leaves count in it).
+  static std::size_t copy_stride(int n_bins) { return 16 * static_cast<std::size_t>(n_bins) * n_bins + kPad; }
+
   /// Whether a value added was not in [0, 255] (NaN and inf included); the
   /// histogram is then meaningless, but the pass stayed in bounds (bin_position).
   bool out_of_range() const { return out_of_range_ != 0; }
@@ -127,6 +157,9 @@ class HistogramPass {
       for (std::size_t b = 0; b < size_; ++b) partial_[b] += partial_[q * copy_stride_ + b];
     }
     if (pairs_) {
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+      to_row_major();
+#endif
       const Eigen::Matrix<Scalar, 4, 4>& a = parzen_from_bernstein3();
       const int nb = hist_.n_bins;
       for (int fa = 0; fa < nb; ++fa) {
@@ -144,6 +177,13 @@ class HistogramPass {
   }
 
  private:
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+  /// add_moments' layout of a pair's 16 sums (row r, lane k: the sum at (k, k ^ r)) back to
+  /// row-major, in place, for finish(). Not inlined: inlined, it changed how the compiler
+  /// contracted finish()'s products A M A^T into multiply-adds, and so their rounding.
+  __attribute__((noinline)) void to_row_major();
+#endif
+
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
   /// The loop of add() for the chunk's whole vectors of 8 pixels, with the check of
   /// out_of_range (validate.hpp) on the same loads; returns the first pixel left.
@@ -190,16 +230,23 @@ class HistogramPass {
   /// on 4 lanes (bin_position, the weights, the pair offsets, Ibar), with the check of
   /// out_of_range on the same loads; returns the first pixel left.
   int prologue_avx2(const Scalar* values, int m, const int* fb);
+
+  /// add_moments() in AVX2 builds: both pixels' weights formed in registers from t and t*,
+  /// the 16 products in add_moments_avx2's layout (to_row_major() puts them in place).
+  void add_moments_avx2(int m, const Scalar* tb);
 #endif
 
   /// sums[pair_[c] ...] += bernstein3(current) bernstein3(reference)^T (16 values, row-major) for
   /// the chunk's m pixels; tb: the reference pixels' offsets t*.
   void add_moments(int m, const Scalar* tb) {
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+    add_moments_avx2(m, tb);
+#else
     Scalar* base = partial_;
 #if defined(__AVX2__)
-    // Four 4-wide multiply-adds per pixel (two 8-wide ones with their lane broadcasts, half
-    // the stores, measured the same), the reference's weights formed in the register from t*:
-    // (s, s, t, t)^2 (s, t, s, t) = bernstein3(t*), rounded as bernstein3 rounds it, in
+    // AVX-512 builds: four 4-wide multiply-adds per pixel (two 8-wide ones with their lane
+    // broadcasts, half the stores, measured the same), the reference's weights formed in the
+    // register from t*: (s, s, t, t)^2 (s, t, s, t) = bernstein3(t*), rounded as bernstein3 rounds it, in
     // place of a transposition of four pixels' weights through memory (faster in paired runs).
     const __m256d one = _mm256_set1_pd(1.0);
 #pragma GCC unroll 4  // faster for the MI value in paired runs
@@ -223,6 +270,7 @@ class HistogramPass {
       Eigen::Map<Weights4>(sums + 8) += u2_[c] * w;
       Eigen::Map<Weights4>(sums + 12) += u3_[c] * w;
     }
+#endif
 #endif
   }
 
@@ -248,8 +296,19 @@ class HistogramPass {
   Scalar* partial_;
   Scalar scale_;
   std::uint64_t out_of_range_ = 0;
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+  /// The chunk's pair offsets and t (add_moments forms the weights from t): in pair_buf_,
+  /// t_buf_, or in the caller's arrays given to keep().
+  int* pair_ = nullptr;
+  Scalar* t_ = nullptr;
+  int* kept_pair_ = nullptr;
+  Scalar* kept_t_ = nullptr;
+  alignas(64) int pair_buf_[kChunk];
+  alignas(64) Scalar t_buf_[kChunk];
+#else
   alignas(64) int pair_[kChunk];
   alignas(64) Scalar u0_[kChunk], u1_[kChunk], u2_[kChunk], u3_[kChunk], w_[4 * kChunk], ibar_[kChunk];
+#endif
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
   /// add_group's queues: the pixels not in the chunk's first window, then not in the queue's
   alignas(64) Scalar queue_x_[kGroupChunk + 8], queue_t_[kGroupChunk + 8], left_x_[kGroupChunk + 8],
@@ -266,53 +325,3 @@ class HistogramPass {
 
 #include "histogram_avx2.hpp"     // the AVX2 members, defined after the class
 #include "histogram_grouped.hpp"  // the AVX-512 members, defined after the class
-
-namespace mivs {
-namespace {
-
-/// Whether joint_histogram takes the pixels in the grouped order (given a buffer for it).
-bool histogram_by_groups(const ReferenceBins& bins, int n_bins) {
-#if defined(__AVX512F__) && defined(__AVX512DQ__)
-  return n_bins <= HistogramPass::kMaxGroupBins && !bins.rank.empty();
-#else
-  (void)bins, (void)n_bins;
-  return false;
-#endif
-}
-
-/// The joint histogram of a source's pixels against the reference's bins; with
-/// `grouped`, also every pixel's Ibar in the grouped order, which the pass then
-/// works in where histogram_by_groups() says so (HistogramPass::add_group), else
-/// HistogramPass::add leaves it.
-/// The pass checks the values it reads: when one is out of range,
-/// src.reject_values() throws the error that names it.
-template <class Source>
-JointHistogram joint_histogram(const Source& src, const ReferenceBins& bins, int n_bins,
-                               Scalar* grouped = nullptr) {
-  HistogramPass pass(n_bins);
-#if defined(__AVX512F__) && defined(__AVX512DQ__)
-  if (grouped != nullptr && histogram_by_groups(bins, n_bins)) {
-    Eigen::Index k0 = 0;
-    for (const PixelRun& run : src.runs()) {
-      pass.scatter(src.values(run), run.count, &bins.rank[k0], grouped);
-      k0 += run.count;
-    }
-    if (pass.out_of_range()) src.reject_values();
-    for (int fb = 0; fb < n_bins; ++fb) {
-      const int p = bins.group[fb];
-      pass.add_group(grouped + p, &bins.t_sorted[p], bins.group[fb + 1] - p, fb);
-    }
-    return pass.finish(src.size());
-  }
-#endif
-  Eigen::Index k0 = 0;
-  for (const PixelRun& run : src.runs()) {
-    pass.add(src.values(run), run.count, bins, k0, grouped);
-    k0 += run.count;
-  }
-  if (pass.out_of_range()) src.reject_values();
-  return pass.finish(src.size());
-}
-
-}  // namespace
-}  // namespace mivs

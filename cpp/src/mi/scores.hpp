@@ -5,6 +5,8 @@
 #if defined(__AVX2__)
 #include <immintrin.h>
 #endif
+#include <cmath>
+
 #include "common.hpp"
 #include "mivs/mutual_information.hpp"
 #include "mivs/histogram.hpp"
@@ -22,7 +24,8 @@ inline Scalar pixel_score(const Scalar* g, int stride, int index, const Weights4
 }
 
 /// The scores s_k of pass 2, the pixels taken in the grouped order of
-/// ReferenceBins (by the first reference bin fb).
+/// ReferenceBins (by the first reference bin fb), or in AVX2 builds in pixel
+/// order (run_pixels).
 ///
 /// On the 4x4 bins from (fa, fb), s_k = dphi(t_k)^T G_block phi(t*_k) is a
 /// polynomial of degree 2 in t_k and 3 in t*_k: s_k = sum_{a<3, m<4} C_am
@@ -31,7 +34,7 @@ inline Scalar pixel_score(const Scalar* g, int stride, int index, const Weights4
 /// per pair and call and evaluated by Horner's rule (11 multiply-adds). Inside a
 /// group only fa varies, so each of the 12 coefficients is a table over fa that
 /// fits in one or two registers: AVX-512 builds look the 8 pixels of a vector up
-/// with one permute per coefficient (at most 16 bins), the others (and more
+/// with one permute per coefficient (at most 16 bins), portable builds (and more
 /// bins) one pixel at a time. Signed terms: s_k is a difference of log ratios
 /// in any basis; the power form adds no more than rounding (the oracle tests,
 /// 1e-10).
@@ -47,8 +50,8 @@ class GroupedScores {
     const Eigen::Matrix<Scalar, 4, 4> right = a * bernstein3_from_power();
     table_ = align64(c_.data());
 #if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
-    pairs_.assign(static_cast<std::size_t>(nb_ * nb_ * kCoefficients) + 8, 0.0);
-    pair_table_ = align64(pairs_.data());
+    offsets_.assign(static_cast<std::size_t>(16 * nb_ * nb_) + 8, 0.0);
+    by_offset_ = align64(offsets_.data());
 #endif
     for (int fb = 0; fb < nb_; ++fb) {
       for (int fa = 0; fa < nb_; ++fa) {
@@ -62,7 +65,7 @@ class GroupedScores {
         }
 #if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
         for (int i = 0; i < 3; ++i) {
-          for (int m = 0; m < 4; ++m) pair_table_[(fb * nb_ + fa) * kCoefficients + 4 * i + m] = c(i, m);
+          for (int m = 0; m < 4; ++m) by_offset_[16 * (fa * nb_ + fb) + 4 * i + m] = c(i, m);
         }
 #endif
       }
@@ -80,8 +83,6 @@ class GroupedScores {
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
       if (nb_ <= 8) p = run_avx512<false>(fb, p, end, ibar, bins, scores);
       if (nb_ > 8 && nb_ <= 16) p = run_avx512<true>(fb, p, end, ibar, bins, scores);
-#elif defined(__AVX2__)
-      p = run_avx2(fb, p, end, ibar, bins, scores);
 #endif
       const Scalar* q = coefficients(fb, 0);
       const int l = lanes_;
@@ -135,41 +136,49 @@ class GroupedScores {
   }
 #endif
 
+
 #if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
-  /// run_avx512's sums on 4 lanes: the group's whole vectors of 4 pixels from place p on;
-  /// returns the first place left. AVX2 has no 64-bit permute across a register to look
-  /// the tables up by fa, so each pixel loads its pair's 12 coefficients as 3 vectors over m
-  /// (pair_table_), forms the 4 cm by Horner's rule in t, and a 4 x 4 transposition turns
-  /// them into vectors over pixels for the rule in t*: the same operations as run_avx512.
-  int run_avx2(int fb, int p, int end, const Scalar* ibar, const ReferenceBins& bins, Scalar* scores) const {
-    const __m128i last = _mm_set1_epi32(nb_ - 1);
-    const Scalar* group = pair_table_ + static_cast<std::ptrdiff_t>(fb) * nb_ * kCoefficients;
-    alignas(32) Scalar t[4];
-    alignas(16) int fa[4];
-    for (; p + 4 <= end; p += 4) {
-      // bin_position, 4 pixels at once: the histogram pass stored ibar clamped to [0, nb]
-      const __m256d v = _mm256_loadu_pd(ibar + p);
-      const __m128i f = _mm_min_epi32(_mm256_cvttpd_epi32(v), last);
-      _mm256_store_pd(t, _mm256_sub_pd(v, _mm256_cvtepi32_pd(f)));
-      _mm_store_si128(reinterpret_cast<__m128i*>(fa), f);
+ public:
+  /// The scores of a run of `count` pixels in pixel order, from the moments offsets `pair`
+  /// and the t that the histogram pass left for them (HistogramPass::keep; pixel c of the
+  /// run in copy c mod 4, `copy_stride` apart) and their reference t* (`ts`): run_avx512's
+  /// sums on 4 lanes. AVX2 has no 64-bit permute across a register to look the tables up
+  /// by fa, so each pixel loads its pair's 12 coefficients as 3 vectors over m, forms the
+  /// 4 cm by Horner's rule in t, and a 4 x 4 transposition turns them into vectors over
+  /// pixels for the rule in t*. With no tables in registers, the grouped order would buy
+  /// nothing: the pixels are taken as they come, with no Ibar to scatter into that order,
+  /// no score to gather back from it and no bin position to find again.
+  void run_pixels(const int* pair, const Scalar* t, int count, const Scalar* ts, std::size_t copy_stride,
+                  Scalar* scores) const {
+    // lane j's table: the offsets of copy j lie j copy_stride further on
+    const Scalar* table[4];
+    for (int j = 0; j < 4; ++j) table[j] = by_offset_ - static_cast<std::ptrdiff_t>(j * copy_stride);
+    int c = 0;
+    for (; c + 4 <= count; c += 4) {
       __m256d cm[4];  // pixel j: (cm_0 .. cm_3)
       for (int j = 0; j < 4; ++j) {
-        const Scalar* c = group + fa[j] * kCoefficients;  // C_0m, C_1m, C_2m, m = 0 .. 3
-        const __m256d tj = _mm256_broadcast_sd(t + j);
-        cm[j] = _mm256_fmadd_pd(_mm256_fmadd_pd(_mm256_load_pd(c + 8), tj, _mm256_load_pd(c + 4)), tj,
-                                _mm256_load_pd(c));
+        const Scalar* q = table[j] + pair[c + j];  // C_0m, C_1m, C_2m, m = 0 .. 3
+        const __m256d tj = _mm256_broadcast_sd(t + c + j);
+        cm[j] = _mm256_fmadd_pd(_mm256_fmadd_pd(_mm256_load_pd(q + 8), tj, _mm256_load_pd(q + 4)), tj,
+                                _mm256_load_pd(q));
       }
-      // transpose: cm_m over the 4 pixels
       const __m256d a = _mm256_unpacklo_pd(cm[0], cm[1]), b = _mm256_unpackhi_pd(cm[0], cm[1]);
       const __m256d d = _mm256_unpacklo_pd(cm[2], cm[3]), e = _mm256_unpackhi_pd(cm[2], cm[3]);
       const __m256d c0 = _mm256_permute2f128_pd(a, d, 0x20), c1 = _mm256_permute2f128_pd(b, e, 0x20);
       const __m256d c2 = _mm256_permute2f128_pd(a, d, 0x31), c3 = _mm256_permute2f128_pd(b, e, 0x31);
-      const __m256d ts = _mm256_loadu_pd(&bins.t_sorted[p]);
-      const __m256d s = _mm256_fmadd_pd(_mm256_fmadd_pd(_mm256_fmadd_pd(c3, ts, c2), ts, c1), ts, c0);
-      _mm256_storeu_pd(scores + p, s);
+      const __m256d tsv = _mm256_loadu_pd(ts + c);
+      _mm256_storeu_pd(scores + c,
+                       _mm256_fmadd_pd(_mm256_fmadd_pd(_mm256_fmadd_pd(c3, tsv, c2), tsv, c1), tsv, c0));
     }
-    return p;
+    for (; c < count; ++c) {  // the same multiply-adds, one pixel
+      const Scalar* q = table[c % 4] + pair[c];
+      Scalar cm[4];
+      for (int m = 0; m < 4; ++m) cm[m] = std::fma(std::fma(q[8 + m], t[c], q[4 + m]), t[c], q[m]);
+      scores[c] = std::fma(std::fma(std::fma(cm[3], ts[c], cm[2]), ts[c], cm[1]), ts[c], cm[0]);
+    }
   }
+
+ private:
 #endif
 
   int nb_;
@@ -177,9 +186,9 @@ class GroupedScores {
   std::vector<Scalar> c_;
   Scalar* table_ = nullptr;
 #if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
-  /// run_avx2's layout: pair (fb, fa) at (fb nb + fa) kCoefficients, C_am at 4 a + m (32-byte aligned)
-  std::vector<Scalar> pairs_;
-  Scalar* pair_table_ = nullptr;
+  /// run_pixels' layout: pair (fa, fb) at the histogram pass's offset 16 (fa nb + fb), C_am at 4 a + m
+  std::vector<Scalar> offsets_;
+  Scalar* by_offset_ = nullptr;
 #endif
 };
 
