@@ -78,7 +78,11 @@ class CameraRowHessian {
     for (int c0 = 0; c0 < run.count; c0 += kChunk) {
       const int m = std::min(kChunk, run.count - c0);
       const Scalar* pc = p + c0;
-      for (int c = 0; c < m; ++c) {  // SIMD across pixels
+      int c1 = 0;  // the first pixel the SIMD loop leaves
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+      c1 = prologue_avx2(pc, stride, c0, m, fb + c0, scale, px, py, x0, dx);
+#endif
+      for (int c = c1; c < m; ++c) {  // SIMD across pixels
         const BinPosition a = bin_position(pc[c] * scale, nb_);
         const Scalar t = a.t, s = 1.0 - t;
         pair_[c] = a.first * nb_ + fb[c0 + c];
@@ -96,6 +100,9 @@ class CameraRowHessian {
         e_[4][c] = ix * x * x;
       }
       bernstein3_interleaved(tb + c0, m, ub_);
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+      pixel_scores_avx2(m, scores + c0);
+#else
       for (int c = 0; c < m; ++c) {  // the scores' 4 + 4 terms
         const Scalar* q = &q_[kTable * pair_[c]];
         const Weights4 u = Eigen::Map<const Weights4>(&ub_[4 * c]);
@@ -111,6 +118,7 @@ class CameraRowHessian {
         const Scalar* w = &t2_[4 * c];
         w_[c] = (w[0] + w[1]) + (w[2] + w[3]);
       }
+#endif
       add_dp_moments(m, v);
       if (!full_) continue;
       const Scalar cx2 = px * px, cxy = px * py, cy2 = py * py, s2 = sc * sc;
@@ -139,8 +147,11 @@ class CameraRowHessian {
     if (full_) add_second_order(acc, y, iz, second);
   }
 
-  /// dp_ij (unnormalised, the layout of h.joint) from the moments.
-  std::vector<RowVector6> dp(const JointHistogram& h) const {
+  /// dp_ij (unnormalised, the layout of h.joint) from the moments (once, after the runs).
+  std::vector<RowVector6> dp(const JointHistogram& h) {
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+    to_cells();
+#endif
     const Eigen::Matrix<Scalar, 4, 4>& a = parzen_from_bernstein3();
     const Eigen::Matrix<Scalar, 4, 3>& d1 = parzen_d1_from_bernstein2();
     std::vector<RowVector6> out(h.joint.size(), RowVector6::Zero());
@@ -168,6 +179,27 @@ class CameraRowHessian {
   static constexpr int kTable = 24;    ///< per pair: Q1 (3 x 4), Q2 (2 x 4), padding
   static constexpr int kMoment = 96;   ///< per pair: 3 x 4 moments of 8 (6 used)
   static constexpr int kRowMoments = 22;
+
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+  /// AVX2 builds' moments, a pair's lo[12] then hi[6] of add_dp_moments, to the cells of 8
+  /// (dp's layout), in place. Not inlined: inlined, it would change how the compiler
+  /// contracts dp()'s products into multiply-adds, and so their rounding.
+  __attribute__((noinline)) void to_cells();
+
+  /// add_dp_moments in AVX2 builds.
+  void add_dp_moments_avx2(int m, const Scalar (&v)[5][8]);
+#endif
+
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+  /// add_run's per-pixel loop (bins, weights, e) on 4 lanes for the chunk's whole vectors of
+  /// 4 pixels, the same operations; returns the first pixel left.
+  int prologue_avx2(const Scalar* pc, Eigen::Index stride, int c0, int m, const int* fb, Scalar scale, Scalar px,
+                    Scalar py, Scalar x0, Scalar dx);
+
+  /// add_run's scores[c] and w_[c] of the chunk's m pixels, four pixels at a time: the
+  /// same products and sums as the loops of the other builds.
+  void pixel_scores_avx2(int m, Scalar* scores);
+#endif
 
   /// moments[pair][i][j] += bernstein2_i bernstein3*_j dIbar/dv for the chunk's pixels.
   void add_dp_moments(int m, const Scalar (&v)[5][8]) {
@@ -204,52 +236,7 @@ class CameraRowHessian {
     }
     flush(pair);
 #elif defined(__AVX2__)
-    // The AVX-512 loop with each cell's 8 values in two halves: lanes 0-3 in lo, and lanes
-    // 4-5 (6-7 are zero) of two cells side by side in hi, cells 2 h and 2 h + 1 of a row i.
-    const __m256d v0 = _mm256_load_pd(v[0]), v1 = _mm256_load_pd(v[1]), v2 = _mm256_load_pd(v[2]);
-    const __m256d v3 = _mm256_load_pd(v[3]), v4 = _mm256_load_pd(v[4]);
-    const __m256d w0 = _mm256_load_pd(v[0] + 4), w1 = _mm256_load_pd(v[1] + 4), w2 = _mm256_load_pd(v[2] + 4);
-    const __m256d w3 = _mm256_load_pd(v[3] + 4), w4 = _mm256_load_pd(v[4] + 4);
-    __m256d lo[12], hi[6];
-    for (__m256d& a : lo) a = _mm256_setzero_pd();
-    for (__m256d& a : hi) a = _mm256_setzero_pd();
-    int pair = pair_[0];
-    auto flush = [&](int p) MIVS_ALWAYS_INLINE {
-      Scalar* mom = m_ + kMoment * p;
-      for (int i = 0; i < 12; ++i) {
-        Scalar* cell = mom + 8 * i;
-        _mm256_store_pd(cell, _mm256_add_pd(lo[i], _mm256_load_pd(cell)));
-        const __m128d h = i % 2 == 0 ? _mm256_castpd256_pd128(hi[i / 2]) : _mm256_extractf128_pd(hi[i / 2], 1);
-        _mm_store_pd(cell + 4, _mm_add_pd(h, _mm_load_pd(cell + 4)));
-        lo[i] = _mm256_setzero_pd();
-      }
-      for (__m256d& a : hi) a = _mm256_setzero_pd();
-    };
-    for (int c = 0; c < m; ++c) {
-      if (pair_[c] != pair) {
-        flush(pair);
-        pair = pair_[c];
-      }
-      const __m256d e0 = _mm256_set1_pd(e_[0][c]), e1 = _mm256_set1_pd(e_[1][c]), e2 = _mm256_set1_pd(e_[2][c]);
-      const __m256d e3 = _mm256_set1_pd(e_[3][c]), e4 = _mm256_set1_pd(e_[4][c]);
-      __m256d j = _mm256_mul_pd(e0, v0), k = _mm256_mul_pd(e0, w0);
-      j = _mm256_fmadd_pd(e1, v1, j), k = _mm256_fmadd_pd(e1, w1, k);
-      j = _mm256_fmadd_pd(e2, v2, j), k = _mm256_fmadd_pd(e2, w2, k);
-      j = _mm256_fmadd_pd(e3, v3, j), k = _mm256_fmadd_pd(e3, w3, k);
-      j = _mm256_fmadd_pd(e4, v4, j), k = _mm256_fmadd_pd(e4, w4, k);
-      const __m256d kk = _mm256_permute4x64_pd(k, 0b01000100);  // (k4, k5, k4, k5)
-      const __m256d u = _mm256_load_pd(&ub_[4 * c]);
-      const __m256d u01 = _mm256_permute4x64_pd(u, 0b01010000), u23 = _mm256_permute4x64_pd(u, 0b11111010);
-      const Scalar b2[3] = {b20_[c], b21_[c], b22_[c]};
-      for (int i = 0; i < 3; ++i) {
-        const __m256d b = _mm256_set1_pd(b2[i]);
-        const __m256d ja = _mm256_mul_pd(b, j), jk = _mm256_mul_pd(b, kk);
-        for (int q = 0; q < 4; ++q) lo[4 * i + q] = _mm256_fmadd_pd(_mm256_set1_pd(ub_[4 * c + q]), ja, lo[4 * i + q]);
-        hi[2 * i] = _mm256_fmadd_pd(u01, jk, hi[2 * i]);
-        hi[2 * i + 1] = _mm256_fmadd_pd(u23, jk, hi[2 * i + 1]);
-      }
-    }
-    flush(pair);
+    add_dp_moments_avx2(m, v);
 #else
     for (int c = 0; c < m; ++c) {
       Scalar j[8];
@@ -325,3 +312,5 @@ class CameraRowHessian {
 
 }  // namespace
 }  // namespace mivs
+
+#include "row_hessian_avx2.hpp"  // the AVX2 members, defined after the class
