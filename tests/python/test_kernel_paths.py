@@ -51,7 +51,7 @@ def test_a_path_the_cpu_cannot_run_or_an_unknown_one_is_refused():
 
 
 @pytest.mark.parametrize("path", FAST)
-@pytest.mark.parametrize("bins", [4, 8, 16])
+@pytest.mark.parametrize("bins", [4, 8, 16, 32, 33])  # 32, 33: either side of the per-pair passes' limit
 @pytest.mark.parametrize("with_mask", [False, True])
 def test_mi_kernel_equals_the_portable_path(rng, path, bins, with_mask):
     ref, img = _images(rng)
