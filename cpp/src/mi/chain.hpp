@@ -35,7 +35,9 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
   const bool pair_scores = Source::kRowGradient && with_gradient && !with_hessian && n_bins <= kMaxPairBins;
 #if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
   // AVX2 builds look every pixel's coefficients up by its pair (no permute across a register
-  // to look them up by fa in a group), so they score the pixels row by row instead.
+  // to look them up by fa in a group), so they score the pixels row by row instead, from the
+  // pair offsets and t the histogram pass leaves (two buffers of N values: the machine
+  // measured, an AMD EPYC with 512 KB of L2, holds neither layout's data in L2).
   const bool by_pixels = pair_scores;
 #else
   const bool by_pixels = false;
