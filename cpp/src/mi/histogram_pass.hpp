@@ -84,7 +84,7 @@ class HistogramPass {
         pair_[c] = 16 * (a.first * nb + bins.first[k0 + c0 + c]) + (c % kCopies) * copy_stride;
 #if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
         t_[c] = t;
-        (void)s;
+        (void)s;  // declared above for all builds: in the branch below it compiled the others differently
 #else
         u0_[c] = s * s * s;
         u1_[c] = s * s * t;
@@ -137,7 +137,7 @@ class HistogramPass {
 #if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
   /// From now on add() also leaves pixel k's offset of its moments, 16 (fa nb + fb) plus
   /// (its place in its run mod kCopies) copy_stride(), in pair[k], and its t in t[k]
-  /// (unaligned arrays of the source's size), for PairScores.
+  /// (unaligned arrays of the source's size), for GroupedScores::run_pixels.
   void keep(int* pair, Scalar* t) {
     kept_pair_ = pair;
     kept_t_ = t;
@@ -227,12 +227,13 @@ class HistogramPass {
 
 #if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
   /// The loop of add() below for the chunk's whole vectors of 4 pixels, the same operations
-  /// on 4 lanes (bin_position, the weights, the pair offsets, Ibar), with the check of
-  /// out_of_range on the same loads; returns the first pixel left.
+  /// on 4 lanes (bin_position, t, the pair offsets), with the check of out_of_range on the
+  /// same loads; returns the first pixel left.
   int prologue_avx2(const Scalar* values, int m, const int* fb);
 
   /// add_moments() in AVX2 builds: both pixels' weights formed in registers from t and t*,
-  /// the 16 products in add_moments_avx2's layout (to_row_major() puts them in place).
+  /// the 16 products as four rows pairing lane k of u with lane k ^ r of u* (to_row_major()
+  /// puts them in place).
   void add_moments_avx2(int m, const Scalar* tb);
 #endif
 
