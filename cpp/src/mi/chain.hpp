@@ -80,12 +80,11 @@ MIDerivatives mi_chain(const Source& src, const ReferenceBins& bins, int n_bins,
     if (by_pixels) {
       const GroupedScores table(g, h);
       JacobianSum sum = src.jacobian_sum();
-      int longest = 0;
-      for (const PixelRun& run : src.runs()) longest = std::max(longest, run.count);
-      std::vector<Scalar> scores(static_cast<std::size_t>(longest));
+      std::vector<Scalar> scores;
       const std::size_t copy_stride = HistogramPass::copy_stride(n_bins);
       Eigen::Index k0 = 0;
       for (const PixelRun& run : src.runs()) {
+        scores.resize(static_cast<std::size_t>(run.count));
         table.run_pixels(pair_offsets + k0, t_kept + k0, run.count, &bins.t[k0], copy_stride, scores.data());
         src.add_scores(run, k0, scores.data(), nullptr, sum);
         k0 += run.count;

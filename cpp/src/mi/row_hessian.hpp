@@ -188,9 +188,7 @@ class CameraRowHessian {
 
   /// add_dp_moments in AVX2 builds.
   void add_dp_moments_avx2(int m, const Scalar (&v)[5][8]);
-#endif
 
-#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
   /// add_run's per-pixel loop (bins, weights, e) on 4 lanes for the chunk's whole vectors of
   /// 4 pixels, the same operations; returns the first pixel left.
   int prologue_avx2(const Scalar* pc, Eigen::Index stride, int c0, int m, const int* fb, Scalar scale, Scalar px,
@@ -307,7 +305,10 @@ class CameraRowHessian {
   alignas(64) int pair_[kChunk];
   alignas(64) Scalar b20_[kChunk], b21_[kChunk], b22_[kChunk], b10_[kChunk], b11_[kChunk], w_[kChunk];
   alignas(64) Scalar e_[5][kChunk];
-  alignas(64) Scalar ub_[4 * kChunk], t1_[4 * kChunk], t2_[4 * kChunk];
+  alignas(64) Scalar ub_[4 * kChunk];
+#if !(defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__)))
+  alignas(64) Scalar t1_[4 * kChunk], t2_[4 * kChunk];  ///< the scores' terms (AVX2 builds keep them in registers)
+#endif
 };
 
 }  // namespace

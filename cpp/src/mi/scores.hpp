@@ -97,6 +97,47 @@ class GroupedScores {
     }
   }
 
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+  /// The scores of a run of `count` pixels in pixel order, from the moments offsets `pair`
+  /// and the t that the histogram pass left for them (HistogramPass::keep; pixel c of the
+  /// run in copy c mod 4, `copy_stride` apart) and their reference t* (`ts`): run_avx512's
+  /// sums on 4 lanes. AVX2 has no 64-bit permute across a register to look the tables up
+  /// by fa, so each pixel loads its pair's 12 coefficients as 3 vectors over m, forms the
+  /// 4 cm by Horner's rule in t, and a 4 x 4 transposition turns them into vectors over
+  /// pixels for the rule in t*. With no tables in registers, the grouped order would buy
+  /// nothing: the pixels are taken as they come, with no Ibar to scatter into that order,
+  /// no score to gather back from it and no bin position to find again.
+  void run_pixels(const int* pair, const Scalar* t, int count, const Scalar* ts, std::size_t copy_stride,
+                  Scalar* scores) const {
+    // lane j's table: the offsets of copy j lie j copy_stride further on
+    const Scalar* table[4];
+    for (int j = 0; j < 4; ++j) table[j] = by_offset_ - static_cast<std::ptrdiff_t>(j * copy_stride);
+    int c = 0;
+    for (; c + 4 <= count; c += 4) {
+      __m256d cm[4];  // pixel j: (cm_0 .. cm_3)
+      for (int j = 0; j < 4; ++j) {
+        const Scalar* q = table[j] + pair[c + j];  // C_0m, C_1m, C_2m, m = 0 .. 3
+        const __m256d tj = _mm256_broadcast_sd(t + c + j);
+        cm[j] = _mm256_fmadd_pd(_mm256_fmadd_pd(_mm256_load_pd(q + 8), tj, _mm256_load_pd(q + 4)), tj,
+                                _mm256_load_pd(q));
+      }
+      const __m256d a = _mm256_unpacklo_pd(cm[0], cm[1]), b = _mm256_unpackhi_pd(cm[0], cm[1]);
+      const __m256d d = _mm256_unpacklo_pd(cm[2], cm[3]), e = _mm256_unpackhi_pd(cm[2], cm[3]);
+      const __m256d c0 = _mm256_permute2f128_pd(a, d, 0x20), c1 = _mm256_permute2f128_pd(b, e, 0x20);
+      const __m256d c2 = _mm256_permute2f128_pd(a, d, 0x31), c3 = _mm256_permute2f128_pd(b, e, 0x31);
+      const __m256d tsv = _mm256_loadu_pd(ts + c);
+      _mm256_storeu_pd(scores + c,
+                       _mm256_fmadd_pd(_mm256_fmadd_pd(_mm256_fmadd_pd(c3, tsv, c2), tsv, c1), tsv, c0));
+    }
+    for (; c < count; ++c) {  // the same multiply-adds, one pixel
+      const Scalar* q = table[c % 4] + pair[c];
+      Scalar cm[4];
+      for (int m = 0; m < 4; ++m) cm[m] = std::fma(std::fma(q[8 + m], t[c], q[4 + m]), t[c], q[m]);
+      scores[c] = std::fma(std::fma(std::fma(cm[3], ts[c], cm[2]), ts[c], cm[1]), ts[c], cm[0]);
+    }
+  }
+#endif
+
  private:
   static constexpr int kCoefficients = 12;  ///< C_am, stored as coefficient 3 m + a
 
@@ -137,49 +178,6 @@ class GroupedScores {
 #endif
 
 
-#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
- public:
-  /// The scores of a run of `count` pixels in pixel order, from the moments offsets `pair`
-  /// and the t that the histogram pass left for them (HistogramPass::keep; pixel c of the
-  /// run in copy c mod 4, `copy_stride` apart) and their reference t* (`ts`): run_avx512's
-  /// sums on 4 lanes. AVX2 has no 64-bit permute across a register to look the tables up
-  /// by fa, so each pixel loads its pair's 12 coefficients as 3 vectors over m, forms the
-  /// 4 cm by Horner's rule in t, and a 4 x 4 transposition turns them into vectors over
-  /// pixels for the rule in t*. With no tables in registers, the grouped order would buy
-  /// nothing: the pixels are taken as they come, with no Ibar to scatter into that order,
-  /// no score to gather back from it and no bin position to find again.
-  void run_pixels(const int* pair, const Scalar* t, int count, const Scalar* ts, std::size_t copy_stride,
-                  Scalar* scores) const {
-    // lane j's table: the offsets of copy j lie j copy_stride further on
-    const Scalar* table[4];
-    for (int j = 0; j < 4; ++j) table[j] = by_offset_ - static_cast<std::ptrdiff_t>(j * copy_stride);
-    int c = 0;
-    for (; c + 4 <= count; c += 4) {
-      __m256d cm[4];  // pixel j: (cm_0 .. cm_3)
-      for (int j = 0; j < 4; ++j) {
-        const Scalar* q = table[j] + pair[c + j];  // C_0m, C_1m, C_2m, m = 0 .. 3
-        const __m256d tj = _mm256_broadcast_sd(t + c + j);
-        cm[j] = _mm256_fmadd_pd(_mm256_fmadd_pd(_mm256_load_pd(q + 8), tj, _mm256_load_pd(q + 4)), tj,
-                                _mm256_load_pd(q));
-      }
-      const __m256d a = _mm256_unpacklo_pd(cm[0], cm[1]), b = _mm256_unpackhi_pd(cm[0], cm[1]);
-      const __m256d d = _mm256_unpacklo_pd(cm[2], cm[3]), e = _mm256_unpackhi_pd(cm[2], cm[3]);
-      const __m256d c0 = _mm256_permute2f128_pd(a, d, 0x20), c1 = _mm256_permute2f128_pd(b, e, 0x20);
-      const __m256d c2 = _mm256_permute2f128_pd(a, d, 0x31), c3 = _mm256_permute2f128_pd(b, e, 0x31);
-      const __m256d tsv = _mm256_loadu_pd(ts + c);
-      _mm256_storeu_pd(scores + c,
-                       _mm256_fmadd_pd(_mm256_fmadd_pd(_mm256_fmadd_pd(c3, tsv, c2), tsv, c1), tsv, c0));
-    }
-    for (; c < count; ++c) {  // the same multiply-adds, one pixel
-      const Scalar* q = table[c % 4] + pair[c];
-      Scalar cm[4];
-      for (int m = 0; m < 4; ++m) cm[m] = std::fma(std::fma(q[8 + m], t[c], q[4 + m]), t[c], q[m]);
-      scores[c] = std::fma(std::fma(std::fma(cm[3], ts[c], cm[2]), ts[c], cm[1]), ts[c], cm[0]);
-    }
-  }
-
- private:
-#endif
 
   int nb_;
   int lanes_;  ///< table length per coefficient: nb_ rounded up to 8
