@@ -13,10 +13,10 @@ the machine is printed.
 from __future__ import annotations
 
 import argparse
-import platform
 import time
 
 import numpy as np
+from mivs._machine import cpu_description
 from mivs.sweep import SweepConfig, grid_tasks, run_one, run_order
 
 
@@ -28,7 +28,7 @@ def main(argv=None) -> None:
     base = SweepConfig(grid=21, sample=400, seed=args.seed)
     tasks = run_order(grid_tasks(base), args.seed)[: args.starts]
     rows = {"mi-global": [], "mi-hybrid": []}
-    print(f"{platform.processor() or platform.machine()}; {len(tasks)} starts")
+    print(f"{cpu_description()}; {len(tasks)} starts")
     for t in tasks:
         for method in rows:
             cfg = SweepConfig(grid=21, sample=400, seed=args.seed, method=method)

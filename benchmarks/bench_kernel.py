@@ -32,6 +32,7 @@ import mivs  # noqa: E402
 import numpy as np  # noqa: E402
 from kernel_images import kernel_images  # noqa: E402
 from mivs import _core  # noqa: E402
+from mivs._machine import cpu_description  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "python"))
 import reference_mi  # noqa: E402
@@ -154,7 +155,7 @@ def main(argv=None):
     oracle = median_ms(lambda: reference_mi.mi_derivatives(a, b, J, bins=8, kind="none"), max(n // 40, 3))
     rows.append(("NumPy test oracle (dense einsum): MI + gradient", oracle))
 
-    print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cpus, "
+    print(f"machine: {cpu_description()}, {os.cpu_count()} cpus, "
           f"Python {platform.python_version()}, numpy {np.__version__}, mivs {mivs.__version__}")
     print(f"kernel path: {_core.PATH} (this CPU runs {', '.join(_core.SUPPORTED)})")
     print(f"images 320x240 ({servo.pixel_count} pixels used), single-threaded, median of {n} runs\n")

@@ -13,11 +13,11 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import platform
 import statistics
 import time
 
 import mivs
+from mivs._machine import cpu_description
 from mivs.servo import StopRule, servo_loop
 from mivs.sim import fronto_parallel_pose
 from mivs.sim.mujoco_scene import GantryScene
@@ -49,7 +49,7 @@ def main(argv=None):
                      stop=StopRule(max_iter=args.iterations, tol_t=0.0, tol_r=0.0, stop_on_success=False))
     total = 1e3 * (time.perf_counter() - t0) / res.iterations
     render, kernel, gantry = (statistics.median(x) for x in (res.ms_render, res.ms_kernel, moves))
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cpus, mivs {mivs.__version__}; "
+    print(f"machine: {cpu_description()}, {os.cpu_count()} cpus, mivs {mivs.__version__}; "
           f"{args.method}, {res.iterations} iterations at 320x240")
     print("| part | median ms |\n|---|---|")
     print(f"| render (MuJoCo, EGL, software) | {render:.2f} |")

@@ -24,8 +24,8 @@ import cv2
 import mivs
 import numpy as np
 from kernel_images import kernel_images
-from machine import cpu_name
 from mivs import _core
+from mivs._machine import cpu_description
 
 
 def _extra_modules(folder):
@@ -77,7 +77,7 @@ def main(argv=None):
                     f()
                     times[(name, t)].append(time.perf_counter() - t0)
 
-    print(f"CPU: {cpu_name()}; {os.cpu_count()} cpus; mivs {mivs.__version__}; numpy {np.__version__}")
+    print(f"CPU: {cpu_description()}; {os.cpu_count()} cpus; mivs {mivs.__version__}; numpy {np.__version__}")
     print(f"paths this CPU runs: {', '.join(_core.SUPPORTED)} (built: {', '.join(_core.BUILT)}); "
           f"320x240, single-threaded, medians of interleaved rounds\n")
     names = list(work)

@@ -21,8 +21,8 @@ import cv2
 import mivs
 import mivs.sim
 from bench_kernel import median_ms
-from machine import cpu_name
 from mivs import _core
+from mivs._machine import cpu_description
 from mivs.textures import load_texture
 
 
@@ -65,7 +65,7 @@ def main(argv=None) -> int:
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
-        print(f"bench_pyramid: {cpu_name()}, kernel path {_core.PATH}, one OpenCV thread, "
+        print(f"bench_pyramid: {cpu_description()}, kernel path {_core.PATH}, one OpenCV thread, "
               f"medians of {args.calls} calls, best of {args.rounds} rounds")
         print("| size | level (sigma px) | halvings | plain ms | pyramid ms | plain / pyramid |")
         print("|---|---|---|---|---|---|")

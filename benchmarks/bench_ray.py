@@ -33,6 +33,7 @@ import tempfile
 import time
 
 import numpy as np
+from mivs._machine import cpu_description
 from mivs.sweep import SweepConfig, grid_tasks, run_order, run_sweep
 from table_i_records import load_parts
 
@@ -102,7 +103,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     cfg = _sample(SweepConfig(grid=21, protocol=args.protocol, seed=args.seed), args.tasks)
     n = len(grid_tasks(cfg))
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cpus, Python {platform.python_version()}; "
+    print(f"machine: {cpu_description()}, {os.cpu_count()} cpus, Python {platform.python_version()}; "
           f"{n} tasks of the 21-point grid (seed {args.seed}, {args.protocol} protocol, planar, mi)\n")
     runs, records = {}, None
     for backend, workers in (("local", 1), ("local", 2), ("ray", 1), ("ray", 2)):

@@ -26,6 +26,7 @@ import time
 
 import mivs
 import numpy as np
+from mivs._machine import cpu_description
 from mivs.sweep import SweepConfig, _pool_run, grid_tasks, run_sweep, timing_summary
 
 FULL_GRID_TASKS = 21**3 * 6
@@ -66,7 +67,7 @@ def main(argv=None):
     ap.add_argument("--stall", type=int, default=300)
     args = ap.parse_args(argv)
     rz = tuple(float(v) for v in args.rz.split(","))
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cpus, Python {platform.python_version()}, "
+    print(f"machine: {cpu_description()}, {os.cpu_count()} cpus, Python {platform.python_version()}, "
           f"mivs {mivs.__version__}")
     if args.sample:
         sample_rate(args.sample, tuple(int(v) for v in args.size.split("x")), args.stall)

@@ -33,8 +33,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from machine import cpu_name
 from mivs import _core
+from mivs._machine import cpu_description
 from mivs.sweep import load_results
 from table_i_records import load_parts, same_outcome
 from table_i_records import main as table_i_main
@@ -96,8 +96,8 @@ def main(argv=None) -> None:
         path = args.parts / f"part-{n:02d}.jsonl.gz"
         path.write_bytes(gzip.compress("".join(json.dumps(r) + "\n" for r in new).encode(), mtime=0))
         work = sum(r.get("timing", {}).get("task_s", 0.0) for r in new) / 3600.0
-        info = {"records": len(new), "worker_hours": round(work, 2), "cpu": cpu_name(), "kernel_path": _core.PATH,
-                "checkout": checkout, "command": "mivs sweep " + " ".join(SWEEP)}
+        info = {"records": len(new), "worker_hours": round(work, 2), "cpu": cpu_description(),
+                "kernel_path": _core.PATH, "checkout": checkout, "command": "mivs sweep " + " ".join(SWEEP)}
         path.with_name(f"part-{n:02d}.json").write_text(json.dumps(info, indent=2) + "\n")
         parts.append(path)
         print(f"full_grid.py: {len(new)} new records in {path}")

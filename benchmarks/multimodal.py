@@ -19,12 +19,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from mivs._machine import cpu_description
 from mivs.baselines import MIN_MATCHES, SIMULATED_CONTRAST, SIMULATED_TILTS, SiftServo
 from mivs.camera import CameraIntrinsics
 from mivs.geometry import pose_from_offset
@@ -134,7 +134,7 @@ def main(argv=None) -> None:
             print(f"{rec['method']:10s} case {rec['case']:2d}: {rec['mode']} ({rec['iterations']} it, "
                   f"{rec['task_s']:.1f} s)", flush=True)
     lines = [f"{len(starts)} SIFT-less starts of {starts[-1]['draw']} drawn (seed {args.seed}); "
-             f"{platform.processor() or platform.machine()}, {args.workers} workers", "",
+             f"{cpu_description()}, {args.workers} workers", "",
              "| method | converged (1 cm, 1°) | 95 % interval | median iterations (converged) | median s per task | "
              "how the others ended |", "|---|---|---|---|---|---|"]
     for m in args.methods:

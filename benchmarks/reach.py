@@ -29,7 +29,6 @@ import argparse
 import ast
 import dataclasses
 import json
-import platform
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
@@ -37,6 +36,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from mivs._machine import cpu_description
 from mivs.reach import REACH_STARTS, STOP_FIELDS, run_case
 from mivs.sweep import wilson
 from mivs.table import records_text
@@ -256,7 +256,7 @@ def main(argv=None):
     rows = summarize(records, args.methods, textures)
     md = markdown(rows, records, args.methods, textures)
     (out / "reach.md").write_text(md)
-    (out / "reach.json").write_text(json.dumps({"machine": platform.processor() or platform.machine(),
+    (out / "reach.json").write_text(json.dumps({"machine": cpu_description(),
                                                 "max_iter": args.max_iter, "summary": rows}, indent=2) + "\n")
     success_map(records, args.methods, textures, out / "reach_map.png")
     print(md, end="")

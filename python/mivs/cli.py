@@ -247,7 +247,7 @@ def main(argv=None) -> int:
     figures.add_argument("--from", dest="sources", nargs="*", default=[],
                          help="output folders of earlier servo, compare or sweep runs to summarise (Figs. 5, 6, 9, 11)")
     figures.add_argument("--out", default="mivs-figures")
-    sub.add_parser("info", help="version, kernel instruction-set path, rendering backend, threads")
+    sub.add_parser("info", help="version, CPU, kernel instruction-set path, rendering backend, threads")
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv:  # the commands and what they do
         parser.print_help()
@@ -269,6 +269,7 @@ def _info(args) -> int:
 
     import mivs
     from mivs import _core
+    from mivs._machine import cpu_description
 
     try:
         import mujoco
@@ -277,6 +278,7 @@ def _info(args) -> int:
     except ImportError:
         mujoco_version = "not installed (pip install 'mivs[sim]')"
     print(f"mivs {mivs.__version__}")
+    print(f"CPU: {cpu_description()}")
     forced = " (forced by MIVS_KERNEL_PATH)" if os.environ.get("MIVS_KERNEL_PATH") else ""
     print(f"kernel path: {_core.PATH}{forced}; this CPU runs {', '.join(_core.SUPPORTED)}; "
           f"built {', '.join(_core.BUILT)}")

@@ -1,11 +1,13 @@
 """The command line: outputs of a run, and one line + exit code 2 for bad arguments."""
 
 import json
+import platform
 import subprocess
 import sys
 
 import mivs
 import pytest
+from mivs._machine import cpu_description
 from mivs.cli import main
 
 RESULT_KEYS = {
@@ -115,6 +117,30 @@ def test_info_names_the_version_and_the_kernel_path(capsys):
     assert f"mivs {mivs.__version__}" in out
     assert f"kernel path: {_core.PATH}" in out
     assert "MUJOCO_GL=" in out and "threads:" in out
+    assert f"CPU: {cpu_description()}\n" in out
+
+
+# two processors of /proc/cpuinfo as a Zen 5 EPYC virtual machine gives them (fields shortened)
+CPUINFO = """processor\t: 0
+vendor_id\t: AuthenticAMD
+cpu family\t: 26
+model\t\t: 2
+model name\t: AMD EPYC
+flags\t\t: fpu avx2 avx512f
+
+processor\t: 1
+vendor_id\t: AuthenticAMD
+cpu family\t: 25
+model\t\t: 1
+model name\t: AMD EPYC 7B13
+"""
+
+
+def test_the_cpu_is_named_with_its_family_and_model():
+    # "AMD EPYC" alone is a Zen 3 without AVX-512 and a Zen 5 with it: the numbers tell them apart
+    assert cpu_description(CPUINFO) == "AMD EPYC (family 26, model 2)"
+    assert cpu_description("model name\t: Some ARM core\n") == "Some ARM core"
+    assert cpu_description("") == (platform.processor() or platform.machine() or "unknown CPU")
 
 
 def test_the_kernel_options_reach_the_law_and_the_result(tmp_path):
