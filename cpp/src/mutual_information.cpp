@@ -15,6 +15,17 @@
 
 namespace mivs {
 
+ReferenceBins::ReferenceBins(const ImageRef& image, const PixelSet& pixels, int n_bins)
+    : first(static_cast<std::size_t>(pixels.size())), t(static_cast<std::size_t>(pixels.size())) {
+  const Scalar scale = n_bins / kMaxIntensity;
+  std::size_t k = 0;
+  for_each_pixel(pixels, [&](int r, int c) {
+    const BinPosition b = bin_position(image(r, c) * scale, n_bins);
+    first[k] = b.first;
+    t[k++] = b.t;
+  });
+}
+
 void ReferenceBins::group_by_first(int n_bins) {
   const auto n = static_cast<int>(first.size());
   group.assign(static_cast<std::size_t>(n_bins) + 1, 0);
@@ -60,7 +71,8 @@ MIDerivatives mi_derivatives(const Eigen::Ref<const Eigen::VectorXd>& image,
 MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>& mask,
                    const Intrinsics& camera, Scalar depth, int n_bins, int border,
                    const std::optional<RowMatrixXd>& depth_map)
-    : reference_(reference),
+    : rows_(reference.rows()),
+      cols_(reference.cols()),
       pixels_(reference.rows(), reference.cols(), mask ? &*mask : nullptr, border),
       camera_(camera),
       depth_(depth),
@@ -71,10 +83,7 @@ MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>&
   check_intrinsics(camera);
   check_intensities(reference, "reference");
   if (border < 0) throw std::invalid_argument("border: must be >= 0");
-  std::vector<Scalar> ref_values;
-  ref_values.reserve(static_cast<std::size_t>(pixels_.size()));
-  for_each_pixel(pixels_, [&](int r, int c) { ref_values.push_back(reference_(r, c)); });
-  bins_ = ReferenceBins(pixels_.size(), [&](Eigen::Index k) { return ref_values[k]; }, n_bins);
+  bins_ = ReferenceBins(reference, pixels_, n_bins);
   if (n_bins <= kMaxPairBins) bins_.group_by_first(n_bins);  // the per-pair scores, the grouped histogram
   if (depth_map) {
     if (depth_map->rows() != reference.rows() || depth_map->cols() != reference.cols()) {
@@ -90,11 +99,10 @@ MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>&
 }
 
 void MIKernel::check_image(const ImageRef& image) const {
-  if (image.rows() != reference_.rows() || image.cols() != reference_.cols()) {
+  if (image.rows() != rows_ || image.cols() != cols_) {
     throw std::invalid_argument("image: shape (" + std::to_string(image.rows()) + ", " +
                                 std::to_string(image.cols()) + ") differs from the reference's (" +
-                                std::to_string(reference_.rows()) + ", " +
-                                std::to_string(reference_.cols()) + ")");
+                                std::to_string(rows_) + ", " + std::to_string(cols_) + ")");
   }
   check_intensities_outside(image, pixels_, "image");  // the passes check the others (joint_histogram)
 }

@@ -99,3 +99,20 @@ def test_fewer_bins_smooth_the_cost(rng):
     noisy = np.clip(a + rng.normal(0, 10, a.shape), 0, 255)
     shifted = np.roll(noisy, 3, axis=1)
     assert mivs.mutual_information(noisy, a) > mivs.mutual_information(shifted, a)
+
+
+def test_a_kernel_keeps_what_it_needs_of_its_reference(rng):
+    """MIKernel bins the reference once (it keeps no copy of the image): overwriting the
+    caller's array afterwards changes nothing, and an image of another shape is refused."""
+    ref = smooth_random_image(rng, (40, 50))
+    img = np.clip(np.roll(ref, 2, axis=1) + rng.normal(0, 3, ref.shape), 0, 255)
+    cam = {"px": 60.0, "py": 60.0, "u0": 24.5, "v0": 19.5, "depth": 1.0, "border": 2}
+    kernel = _core.MIKernel(ref, None, **cam)
+    before = kernel.derivatives(img, kind="full")
+    assert before.value == _core.MIKernel(ref.copy(), None, **cam).derivatives(img, kind="full").value
+    ref[:] = 0.0
+    after = kernel.derivatives(img, kind="full")
+    assert after.value == before.value > 0.1
+    assert np.array_equal(after.gradient, before.gradient) and np.array_equal(after.hessian, before.hessian)
+    with pytest.raises(ValueError, match=r"image: shape \(40, 49\) differs from the reference's \(40, 50\)"):
+        kernel.value(img[:, :49])

@@ -45,6 +45,8 @@ struct ReferenceBins {
       t[k] = b.t;
     }
   }
+  /// The bins of image's pixels in the set's order (MIKernel: no copy of the image is kept).
+  ReferenceBins(const ImageRef& image, const PixelSet& pixels, int n_bins);
   std::vector<int> first;
   /// Ibar*_k - first. The passes form the weights phi_j(Ibar*_k) =
   /// parzen_weights(t), or their Bernstein basis, as they go: 12 bytes per pixel
@@ -127,7 +129,7 @@ class MIKernel {
   /// check those inside as they read them (joint_histogram).
   void check_image(const ImageRef& image) const;
 
-  RowMatrixXd reference_;
+  Eigen::Index rows_, cols_;  ///< the reference's shape
   PixelSet pixels_;
   ReferenceBins bins_;
   std::vector<Scalar> inv_depth_;  ///< per-pixel 1/Z in pixel-set order, empty: constant depth
