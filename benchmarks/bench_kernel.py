@@ -14,6 +14,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # 6x6 solves need no BLAS th
 
 import argparse
 import platform
+import resource
 import statistics
 import sys
 import time
@@ -138,7 +139,12 @@ def main(argv=None):
          median_ms(lambda: kernel.derivatives(pimg, kind="approx"), max(n // 4, 5))),
         ("prefilter (OpenCV 5x5 Gaussian)", median_ms(lambda: mivs.prefilter(img), n)),
         ("MIServo.velocity, eq. (21), from the raw image", median_ms(lambda: servo.velocity(img), n)),
-        ("MIServo construction (prefilter + H*)", median_ms(lambda: mivs.MIServo(ref, camera), max(n // 10, 5))),
+    ]
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    construction_ms = median_ms(lambda: mivs.MIServo(ref, camera), max(n // 10, 5))
+    faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults) / (max(n // 10, 5) + 1)
+    rows += [
+        ("MIServo construction (prefilter + H*)", construction_ms),
         ("PhotometricServo.velocity (LM, L_I at I*)", median_ms(lambda: photo.velocity(img), n)),
         ("planar render (OpenCV perspectiveTransform + remap)", median_ms(lambda: scene.render(w_T_cd), n)),
     ]
@@ -169,6 +175,8 @@ def main(argv=None):
           f"(of the medians above); {paired:.0f}x (median of {rounds} paired rounds)")
     print(f"ratio NumPy test oracle / kernel, MI + gradient: {oracle / grad:.0f}x")
     print(f"ratio full Hessian / gradient: {rows[2][1] / grad:.1f}x")
+    print(f"ratio construction / gradient: {construction_ms / grad:.1f}x ({faults:.0f} page faults per construction; "
+          "benchmarks/bench_construction.py: with its memory fresh and reused)")
 
 
 if __name__ == "__main__":
