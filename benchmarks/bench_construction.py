@@ -56,11 +56,11 @@ def main(argv=None) -> None:
     ap.add_argument("--rounds", type=int, default=15)
     ap.add_argument("--batch", type=int, default=20)
     args = ap.parse_args(argv)
+    if not hasattr(_LIBC, "malloc_trim"):
+        raise SystemExit("bench_construction.py: needs glibc (malloc_trim, mallopt)")
     cv2.setNumThreads(1)
     camera, _, _, ref, img = kernel_images()
     pimg = mivs.prefilter(img)
-    if not hasattr(_LIBC, "malloc_trim"):
-        raise SystemExit("bench_construction.py: needs glibc (malloc_trim, mallopt)")
     kernel = mivs.MIServo(ref, camera)._kernel
     rows = {"fresh": [], "reused": []}
     for name in rows:

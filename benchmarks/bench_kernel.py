@@ -140,9 +140,9 @@ def main(argv=None):
         ("prefilter (OpenCV 5x5 Gaussian)", median_ms(lambda: mivs.prefilter(img), n)),
         ("MIServo.velocity, eq. (21), from the raw image", median_ms(lambda: servo.velocity(img), n)),
     ]
-    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-    construction_ms = median_ms(lambda: mivs.MIServo(ref, camera), max(n // 10, 5))
-    faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults) / (max(n // 10, 5) + 1)
+    faults, builds = resource.getrusage(resource.RUSAGE_SELF).ru_minflt, max(n // 10, 5)
+    construction_ms = median_ms(lambda: mivs.MIServo(ref, camera), builds)
+    faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults) / (builds + 1)  # + the warm-up
     rows += [
         ("MIServo construction (prefilter + H*)", construction_ms),
         ("PhotometricServo.velocity (LM, L_I at I*)", median_ms(lambda: photo.velocity(img), n)),
