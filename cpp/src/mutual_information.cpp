@@ -71,9 +71,7 @@ MIDerivatives mi_derivatives(const Eigen::Ref<const Eigen::VectorXd>& image,
 MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>& mask,
                    const Intrinsics& camera, Scalar depth, int n_bins, int border,
                    const std::optional<RowMatrixXd>& depth_map)
-    : rows_(reference.rows()),
-      cols_(reference.cols()),
-      pixels_(reference.rows(), reference.cols(), mask ? &*mask : nullptr, border),
+    : pixels_(reference.rows(), reference.cols(), mask ? &*mask : nullptr, border),
       camera_(camera),
       depth_(depth),
       n_bins_(n_bins),
@@ -99,10 +97,10 @@ MIKernel::MIKernel(const ImageRef& reference, const std::optional<RowMatrixXu8>&
 }
 
 void MIKernel::check_image(const ImageRef& image) const {
-  if (image.rows() != rows_ || image.cols() != cols_) {
+  if (image.rows() != pixels_.rows() || image.cols() != pixels_.cols()) {
     throw std::invalid_argument("image: shape (" + std::to_string(image.rows()) + ", " +
                                 std::to_string(image.cols()) + ") differs from the reference's (" +
-                                std::to_string(rows_) + ", " + std::to_string(cols_) + ")");
+                                std::to_string(pixels_.rows()) + ", " + std::to_string(pixels_.cols()) + ")");
   }
   check_intensities_outside(image, pixels_, "image");  // the passes check the others (joint_histogram)
 }

@@ -129,8 +129,7 @@ class MIKernel {
   /// check those inside as they read them (joint_histogram).
   void check_image(const ImageRef& image) const;
 
-  Eigen::Index rows_, cols_;  ///< the reference's shape
-  PixelSet pixels_;
+  PixelSet pixels_;  ///< also the reference's shape (rows(), cols()), which images must have
   ReferenceBins bins_;
   std::vector<Scalar> inv_depth_;  ///< per-pixel 1/Z in pixel-set order, empty: constant depth
   Intrinsics camera_;
