@@ -19,11 +19,7 @@ ReferenceBins::ReferenceBins(const ImageRef& image, const PixelSet& pixels, int 
     : first(static_cast<std::size_t>(pixels.size())), t(static_cast<std::size_t>(pixels.size())) {
   const Scalar scale = n_bins / kMaxIntensity;
   std::size_t k = 0;
-  for_each_pixel(pixels, [&](int r, int c) {
-    const BinPosition b = bin_position(image(r, c) * scale, n_bins);
-    first[k] = b.first;
-    t[k++] = b.t;
-  });
+  for_each_pixel(pixels, [&](int r, int c) { set(k++, image(r, c) * scale, n_bins); });
 }
 
 void ReferenceBins::group_by_first(int n_bins) {

@@ -39,11 +39,7 @@ struct ReferenceBins {
   template <class ValueAt>
   ReferenceBins(Eigen::Index n, ValueAt value_at, int n_bins) : first(n), t(n) {
     const Scalar scale = n_bins / kMaxIntensity;
-    for (Eigen::Index k = 0; k < n; ++k) {
-      const BinPosition b = bin_position(value_at(k) * scale, n_bins);
-      first[k] = b.first;
-      t[k] = b.t;
-    }
+    for (Eigen::Index k = 0; k < n; ++k) set(static_cast<std::size_t>(k), value_at(k) * scale, n_bins);
   }
   /// The bins of image's pixels in the set's order (MIKernel: no copy of the image is kept).
   ReferenceBins(const ImageRef& image, const PixelSet& pixels, int n_bins);
@@ -63,6 +59,14 @@ struct ReferenceBins {
 
   /// Fills rank, group and t_sorted.
   void group_by_first(int n_bins);
+
+ private:
+  /// Pixel k's first bin and t from its intensity times n_bins / kMaxIntensity.
+  void set(std::size_t k, Scalar scaled, int n_bins) {
+    const BinPosition b = bin_position(scaled, n_bins);
+    first[k] = b.first;
+    t[k] = b.t;
+  }
 };
 
 /// Which Hessian to compute alongside the gradient.
