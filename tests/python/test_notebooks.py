@@ -1,5 +1,7 @@
-"""Every notebook executes headless, with small settings, without an error."""
+"""The notebooks are what tools/make_notebooks.py writes, and each executes headless, with small
+settings, without an error."""
 
+import importlib.util
 from pathlib import Path
 
 import pytest
@@ -7,11 +9,26 @@ import pytest
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 
-NOTEBOOKS = sorted((Path(__file__).resolve().parents[2] / "notebooks").glob("*.ipynb"))
+ROOT = Path(__file__).resolve().parents[2]
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 
 
 def test_there_are_notebooks():
     assert len(NOTEBOOKS) >= 4
+
+
+def test_notebooks_are_what_the_generator_writes(tmp_path):
+    """notebooks/ holds what tools/make_notebooks.py writes: the same cells, sources, ids and metadata
+    (edit the generator, not the files)."""
+    spec = importlib.util.spec_from_file_location("make_notebooks", ROOT / "tools" / "make_notebooks.py")
+    generator = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(generator)
+    generator.main(tmp_path)
+    written = sorted(tmp_path.glob("*.ipynb"))
+    assert [p.name for p in written] == [p.name for p in NOTEBOOKS]
+    for new, old in zip(written, NOTEBOOKS):
+        assert nbformat.read(new, as_version=4) == nbformat.read(old, as_version=4), (
+            f"{old.name}: differs from what tools/make_notebooks.py writes")
 
 
 @pytest.mark.sim
