@@ -1,6 +1,6 @@
 """Paired A/B timing of two versions of the C++ kernel in one process (never a CI gate).
 
-    python benchmarks/ab_kernel.py [--old REV] [--new REV] [--rounds 1500] [--batch 10]
+    python benchmarks/ab_kernel.py [--old REV] [--new REV] [--rounds 1500] [--batch 10] [--march native]
 
 On a shared machine the speed of the core changes from second to second, so two
 builds timed one after the other differ by more than a 5 % change in the code
@@ -18,7 +18,9 @@ data evicted, which measured ~3 % slower and penalises data-hungry changes
 (with --batch 1, the cache effects of both versions are mixed in).
 
 --old: a git revision (default HEAD); --new: a revision, or the working tree
-(default). Needs g++ and the Eigen headers (the system's, or the cmeel-eigen
+(default). --march: what both versions are compiled for (g++ -march; default native,
+x86-64-v3 to time the avx2 path's code on an AVX-512 CPU, x86-64 the portable one's).
+Needs g++ and the Eigen headers (the system's, or the cmeel-eigen
 wheel that the build uses); the images come from the installed mivs (the same
 320x240 scene as bench_kernel.py).
 
@@ -43,7 +45,7 @@ from mivs.sim import PlanarScene, fronto_parallel_pose
 from mivs.textures import load_texture
 
 ROOT = Path(__file__).resolve().parents[1]
-FLAGS = ["-O3", "-DNDEBUG", "-std=c++17", "-march=native", "-mprefer-vector-width=512"]
+FLAGS = ["-O3", "-DNDEBUG", "-std=c++17", "-mprefer-vector-width=512"]  # and -march=(--march)
 
 WRAP = r"""
 #include <cmath>
@@ -134,7 +136,8 @@ def eigen_include() -> str:
     return str(Path(prefix.stdout.strip()) / "include" / "eigen3")
 
 
-def build(work: Path, trees: dict[str, Path]) -> Path:
+def build(work: Path, trees: dict[str, Path], march: str = "native") -> Path:
+    flags = [*FLAGS, f"-march={march}"]
     (work / "wrap.cpp").write_text(WRAP)
     (work / "main.cpp").write_text(MAIN)
     eigen = eigen_include()
@@ -143,14 +146,14 @@ def build(work: Path, trees: dict[str, Path]) -> Path:
         sources = sorted((tree / "cpp" / "src").glob("*.cpp")) + [work / "wrap.cpp"]
         for src in sources:
             obj = work / f"{tag}_{src.stem}.o"
-            jobs.append((["g++", *FLAGS, f"-Dmivs=mivs_{tag}", f"-DPREFIX={tag}_", f"-I{tree / 'cpp' / 'include'}",
+            jobs.append((["g++", *flags, f"-Dmivs=mivs_{tag}", f"-DPREFIX={tag}_", f"-I{tree / 'cpp' / 'include'}",
                           f"-I{eigen}", "-c", str(src), "-o", str(obj)], obj))
     with ThreadPoolExecutor() as pool:
         for result in pool.map(lambda job: subprocess.run(job[0], capture_output=True, text=True), jobs):
             if result.returncode != 0:
                 sys.exit(f"ab_kernel: compilation failed:\n{result.stderr[-2000:]}")
     exe = work / "ab"
-    subprocess.run(["g++", *FLAGS, str(work / "main.cpp"), *[str(obj) for _, obj in jobs], "-o", str(exe)], check=True)
+    subprocess.run(["g++", *flags, str(work / "main.cpp"), *[str(obj) for _, obj in jobs], "-o", str(exe)], check=True)
     return exe
 
 
@@ -162,6 +165,9 @@ def main(argv=None):
     ap.add_argument("--batch", type=int, default=10,
                     help="calls of one version in a row, their median kept (default 10; 1: every call follows "
                          "one of the other version, whose data has left the cache)")
+    ap.add_argument("--march", default="native",
+                    help="g++ -march of both versions (default native; x86-64-v3: the avx2 path's, x86-64-v4: the "
+                         "avx512 path's, x86-64: the portable one's)")
     ap.add_argument("--keep", type=Path, default=None, help="build in this (new or empty) folder and keep it")
     args = ap.parse_args(argv)
     if args.rounds < 10:
@@ -184,11 +190,11 @@ def main(argv=None):
                 export_cpp(rev, work / dest)
             except ValueError as err:
                 ap.error(f"{flag}: {err}")
-        exe = build(work, {"a": work / "old", "b": work / "new"})
+        exe = build(work, {"a": work / "old", "b": work / "new"}, args.march)
         ref.tofile(work / "ref.bin")
         img.tofile(work / "img.bin")
-        print(f"old: {args.old}   new: {args.new or 'working tree'}   calls: {args.rounds} of each "
-              f"(rounds of old, new, old in batches of {args.batch})")
+        print(f"old: {args.old}   new: {args.new or 'working tree'}   -march={args.march}   "
+              f"calls: {args.rounds} of each (rounds of old, new, old in batches of {args.batch})")
         print("| work | old min ms | old median | new min | new median | new/old q25 | new/old median | new - old |")
         print("|---|---|---|---|---|---|---|---|")
         sys.stdout.flush()
