@@ -39,28 +39,54 @@ inline int HistogramPass::prologue_avx2(const Scalar* values, int m, const int* 
   return c;
 }
 
+/// v[k][l] <- v[l][k].
+MIVS_ALWAYS_INLINE inline void transpose4(__m256d* v) {
+  const __m256d a = _mm256_unpacklo_pd(v[0], v[1]), b = _mm256_unpackhi_pd(v[0], v[1]);
+  const __m256d c = _mm256_unpacklo_pd(v[2], v[3]), d = _mm256_unpackhi_pd(v[2], v[3]);
+  v[0] = _mm256_permute2f128_pd(a, c, 0x20);
+  v[1] = _mm256_permute2f128_pd(b, d, 0x20);
+  v[2] = _mm256_permute2f128_pd(a, c, 0x31);
+  v[3] = _mm256_permute2f128_pd(b, d, 0x31);
+}
+
+/// Adds u u*^T to a pair's 16 sums as four rows: row r, lane k holds the product of u[k ^ 2 (r / 2)]
+/// and u*[k ^ (r % 2)] (to_row_major() puts them in place); two swaps, no broadcast per weight.
+MIVS_ALWAYS_INLINE inline void add_products(Scalar* sums, __m256d u, __m256d w) {
+  const __m256d u2 = _mm256_permute2f128_pd(u, u, 0x01), w1 = _mm256_permute_pd(w, 0b0101);
+  _mm256_store_pd(sums, _mm256_fmadd_pd(u, w, _mm256_load_pd(sums)));
+  _mm256_store_pd(sums + 4, _mm256_fmadd_pd(u, w1, _mm256_load_pd(sums + 4)));
+  _mm256_store_pd(sums + 8, _mm256_fmadd_pd(u2, w, _mm256_load_pd(sums + 8)));
+  _mm256_store_pd(sums + 12, _mm256_fmadd_pd(u2, w1, _mm256_load_pd(sums + 12)));
+}
+
 inline void HistogramPass::add_moments_avx2(int m, const Scalar* tb) {
   Scalar* base = partial_;
-  // Both pixels' weights formed in registers from t and t* (rounded as bernstein3 rounds
-  // them), and the 16 products in four rows that pair lane k of u with lane k ^ r of u*
-  // (in-lane and half swaps, no broadcast per weight): finish() puts them back in place.
-  // No weight goes through memory: a store per pixel fewer than broadcasting u's.
+  // Both pixels' weights formed in registers from t and t*, rounded as bernstein3 rounds
+  // them: four pixels at a time as vectors over the pixels, then transposed (fewer
+  // operations than forming each pixel's from broadcasts and blends), the pixels left one
+  // by one. No weight goes through memory.
   const __m256d one = _mm256_set1_pd(1.0);
-#pragma GCC unroll 4
-  for (int c = 0; c < m; ++c) {
-    Scalar* sums = base + pair_[c];
+  int c = 0;
+  for (; c + 4 <= m; c += 4) {
+    const __m256d t = _mm256_loadu_pd(t_ + c), s = _mm256_sub_pd(one, t);
+    const __m256d ss = _mm256_mul_pd(s, s), st = _mm256_mul_pd(s, t), tt = _mm256_mul_pd(t, t);
+    __m256d u[4] = {_mm256_mul_pd(ss, s), _mm256_mul_pd(ss, t), _mm256_mul_pd(st, t), _mm256_mul_pd(tt, t)};
+    const __m256d tr = _mm256_loadu_pd(tb + c), sr = _mm256_sub_pd(one, tr);
+    const __m256d srsr = _mm256_mul_pd(sr, sr), trtr = _mm256_mul_pd(tr, tr);
+    __m256d w[4] = {_mm256_mul_pd(srsr, sr), _mm256_mul_pd(srsr, tr), _mm256_mul_pd(trtr, sr),
+                    _mm256_mul_pd(trtr, tr)};
+    transpose4(u);
+    transpose4(w);
+    for (int q = 0; q < 4; ++q) add_products(base + pair_[c + q], u[q], w[q]);
+  }
+  for (; c < m; ++c) {
     const __m256d t = _mm256_broadcast_sd(t_ + c), s = _mm256_sub_pd(one, t);
     // (s s s, s s t, s t t, t t t): (s, s, s, t) (s, s, t, t), then times (s, t, t, t)
     const __m256d u = _mm256_mul_pd(_mm256_mul_pd(_mm256_blend_pd(s, t, 0b1000), _mm256_blend_pd(s, t, 0b1100)),
                                     _mm256_blend_pd(s, t, 0b1110));
     const __m256d tr = _mm256_broadcast_sd(tb + c), sr = _mm256_sub_pd(one, tr);
     const __m256d a = _mm256_blend_pd(sr, tr, 0b1100), b = _mm256_blend_pd(sr, tr, 0b1010);
-    const __m256d w = _mm256_mul_pd(_mm256_mul_pd(a, a), b);
-    const __m256d w2 = _mm256_permute2f128_pd(w, w, 0x01);  // lane k: w[k ^ 2]
-    _mm256_store_pd(sums, _mm256_fmadd_pd(u, w, _mm256_load_pd(sums)));
-    _mm256_store_pd(sums + 4, _mm256_fmadd_pd(u, _mm256_permute_pd(w, 0b0101), _mm256_load_pd(sums + 4)));
-    _mm256_store_pd(sums + 8, _mm256_fmadd_pd(u, w2, _mm256_load_pd(sums + 8)));
-    _mm256_store_pd(sums + 12, _mm256_fmadd_pd(u, _mm256_permute_pd(w2, 0b0101), _mm256_load_pd(sums + 12)));
+    add_products(base + pair_[c], u, _mm256_mul_pd(_mm256_mul_pd(a, a), b));
   }
 }
 
@@ -68,7 +94,7 @@ void HistogramPass::to_row_major() {  // not inline: see its declaration
   for (std::size_t p = 0; p < size_; p += 16) {
     Scalar sums[16];
     for (int r = 0; r < 4; ++r) {
-      for (int k = 0; k < 4; ++k) sums[4 * k + (k ^ r)] = partial_[p + 4 * r + k];
+      for (int k = 0; k < 4; ++k) sums[4 * (k ^ (r & 2)) + (k ^ (r & 1))] = partial_[p + 4 * r + k];
     }
     std::copy(sums, sums + 16, partial_ + p);
   }

@@ -178,7 +178,7 @@ class HistogramPass {
 
  private:
 #if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
-  /// add_moments' layout of a pair's 16 sums (row r, lane k: the sum at (k, k ^ r)) back to
+  /// add_moments' layout of a pair's 16 sums (row r, lane k: the sum at (k ^ (r & 2), k ^ (r & 1))) back to
   /// row-major, in place, for finish(). Not inlined: inlined, it changed how the compiler
   /// contracted finish()'s products A M A^T into multiply-adds, and so their rounding.
   __attribute__((noinline)) void to_row_major();
@@ -232,8 +232,8 @@ class HistogramPass {
   int prologue_avx2(const Scalar* values, int m, const int* fb);
 
   /// add_moments() in AVX2 builds: both pixels' weights formed in registers from t and t*,
-  /// the 16 products as four rows pairing lane k of u with lane k ^ r of u* (to_row_major()
-  /// puts them in place).
+  /// four pixels at a time, the 16 products as four rows that pair u or its halves swapped
+  /// with u* or its neighbours swapped (add_products; to_row_major() puts them in place).
   void add_moments_avx2(int m, const Scalar* tb);
 #endif
 
