@@ -61,10 +61,10 @@ MIVS_ALWAYS_INLINE inline void add_products(Scalar* sums, __m256d u, __m256d w) 
 
 inline void HistogramPass::add_moments_avx2(int m, const Scalar* tb) {
   Scalar* base = partial_;
-  // Both pixels' weights formed in registers from t and t*, rounded as bernstein3 rounds
-  // them: four pixels at a time as vectors over the pixels, then transposed (fewer
-  // operations than forming each pixel's from broadcasts and blends), the pixels left one
-  // by one. No weight goes through memory.
+  // Both pixels' weights formed in registers from t and t* (u* rounded as bernstein3 rounds
+  // it; u's third weight as (s t) t, where bernstein3 has s (t t)): four pixels at a time as
+  // vectors over the pixels, then transposed (fewer operations than forming each pixel's
+  // from broadcasts and blends), the pixels left one by one. No weight goes through memory.
   const __m256d one = _mm256_set1_pd(1.0);
   int c = 0;
   for (; c + 4 <= m; c += 4) {
