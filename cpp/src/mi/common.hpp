@@ -51,6 +51,19 @@ inline Scalar* align64(Scalar* p) {
   return p + ((64 - a % 64) % 64) / sizeof(Scalar);
 }
 
+#if defined(__AVX2__) && !(defined(__AVX512F__) && defined(__AVX512DQ__))
+/// v[k][l] <- v[l][k]: four vectors of 4 doubles transposed, for the AVX2 histogram and scores
+/// passes. bernstein3_interleaved, which AVX-512 builds run too, stores its own as it forms it.
+MIVS_ALWAYS_INLINE inline void transpose4(__m256d* v) {
+  const __m256d a = _mm256_unpacklo_pd(v[0], v[1]), b = _mm256_unpackhi_pd(v[0], v[1]);
+  const __m256d c = _mm256_unpacklo_pd(v[2], v[3]), d = _mm256_unpackhi_pd(v[2], v[3]);
+  v[0] = _mm256_permute2f128_pd(a, c, 0x20);
+  v[1] = _mm256_permute2f128_pd(b, d, 0x20);
+  v[2] = _mm256_permute2f128_pd(a, c, 0x31);
+  v[3] = _mm256_permute2f128_pd(b, d, 0x31);
+}
+#endif
+
 /// out[4 c .. 4 c + 3] = bernstein3(t[c]) for c < m (m <= kChunk; out holds 4 kChunk):
 /// the reference's Bernstein weights, formed as the passes go from 8 bytes per
 /// pixel rather than read as 32 (which would not stay in cache).

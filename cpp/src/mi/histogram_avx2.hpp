@@ -39,16 +39,6 @@ inline int HistogramPass::prologue_avx2(const Scalar* values, int m, const int* 
   return c;
 }
 
-/// v[k][l] <- v[l][k].
-MIVS_ALWAYS_INLINE inline void transpose4(__m256d* v) {
-  const __m256d a = _mm256_unpacklo_pd(v[0], v[1]), b = _mm256_unpackhi_pd(v[0], v[1]);
-  const __m256d c = _mm256_unpacklo_pd(v[2], v[3]), d = _mm256_unpackhi_pd(v[2], v[3]);
-  v[0] = _mm256_permute2f128_pd(a, c, 0x20);
-  v[1] = _mm256_permute2f128_pd(b, d, 0x20);
-  v[2] = _mm256_permute2f128_pd(a, c, 0x31);
-  v[3] = _mm256_permute2f128_pd(b, d, 0x31);
-}
-
 /// Adds u u*^T to a pair's 16 sums as four rows: row r, lane k holds the product of u[k ^ 2 (r / 2)]
 /// and u*[k ^ (r % 2)] (to_row_major() puts them in place); two swaps, no broadcast per weight.
 MIVS_ALWAYS_INLINE inline void add_products(Scalar* sums, __m256d u, __m256d w) {

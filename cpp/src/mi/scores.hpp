@@ -114,20 +114,17 @@ class GroupedScores {
     for (int j = 0; j < 4; ++j) table[j] = by_offset_ - static_cast<std::ptrdiff_t>(j * copy_stride);
     int c = 0;
     for (; c + 4 <= count; c += 4) {
-      __m256d cm[4];  // pixel j: (cm_0 .. cm_3)
+      __m256d cm[4];  // pixel j: (cm_0 .. cm_3), then transposed
       for (int j = 0; j < 4; ++j) {
         const Scalar* q = table[j] + pair[c + j];  // C_0m, C_1m, C_2m, m = 0 .. 3
         const __m256d tj = _mm256_broadcast_sd(t + c + j);
         cm[j] = _mm256_fmadd_pd(_mm256_fmadd_pd(_mm256_load_pd(q + 8), tj, _mm256_load_pd(q + 4)), tj,
                                 _mm256_load_pd(q));
       }
-      const __m256d a = _mm256_unpacklo_pd(cm[0], cm[1]), b = _mm256_unpackhi_pd(cm[0], cm[1]);
-      const __m256d d = _mm256_unpacklo_pd(cm[2], cm[3]), e = _mm256_unpackhi_pd(cm[2], cm[3]);
-      const __m256d c0 = _mm256_permute2f128_pd(a, d, 0x20), c1 = _mm256_permute2f128_pd(b, e, 0x20);
-      const __m256d c2 = _mm256_permute2f128_pd(a, d, 0x31), c3 = _mm256_permute2f128_pd(b, e, 0x31);
+      transpose4(cm);  // cm[m]: cm_m of the four pixels
       const __m256d tsv = _mm256_loadu_pd(ts + c);
-      _mm256_storeu_pd(scores + c,
-                       _mm256_fmadd_pd(_mm256_fmadd_pd(_mm256_fmadd_pd(c3, tsv, c2), tsv, c1), tsv, c0));
+      _mm256_storeu_pd(scores + c, _mm256_fmadd_pd(
+          _mm256_fmadd_pd(_mm256_fmadd_pd(cm[3], tsv, cm[2]), tsv, cm[1]), tsv, cm[0]));
     }
     for (; c < count; ++c) {  // the same multiply-adds, one pixel
       const Scalar* q = table[c % 4] + pair[c];
