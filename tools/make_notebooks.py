@@ -74,8 +74,7 @@ for name, scene, perturb in tasks:
     s = run_task(TaskConfig(start=PAPER_TASKS[name], scene=scene, perturb=perturb, stop=stop)).summary
     rows.append((name, s.converged, round(s.initial_error_t_m, 3), round(s.final_error_t_m * 1e3, 3),
                  round(s.final_error_r_deg, 3), s.iterations))
-for r in rows:
-    name, converged, start_m, final_mm, final_deg, iterations = r
+for name, converged, start_m, final_mm, final_deg, iterations in rows:
     print(f"{name:<10s} converged={converged} start {start_m:.3f} m -> {final_mm:.3f} mm, {final_deg:.3f} deg "
           f"in {iterations} iterations")"""),
         new_markdown_cell("## Fig. 2: MI and SSD along a translation"),
