@@ -242,6 +242,9 @@ def test_a_killed_worker_loses_nothing(tmp_path, monkeypatch):
     assert _strip(res["results"]) == _strip(clean["results"])
 
 
+# Ray before 2.56 (the lower bound is 2.34) leaves a file of its own open when ray.init starts a
+# local instance; Python reports it when the file is collected, outside any call of ours.
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_ray_backend_gives_the_same_results(tmp_path):
     pytest.importorskip("ray")
     cfg = SweepConfig(grid=2, rz=(0,), max_iter=10)

@@ -1,0 +1,68 @@
+"""The lower bounds that pyproject.toml declares are the versions .ci/lowest.txt pins, and
+.ci/run installs those and runs the test suite with them: no bound goes untested."""
+
+import re
+from pathlib import Path
+
+import tomllib
+
+ROOT = Path(__file__).resolve().parents[2]
+# pinned in .ci/lowest.txt without being a dependency of ours (the file says why)
+TRANSITIVE = {"pyparsing"}
+
+
+def _name(s: str) -> str:
+    return re.sub(r"[-_.]+", "-", s).lower()
+
+
+def _version(s: str) -> tuple[int, ...]:
+    return tuple(int(p) for p in s.split("."))
+
+
+def _bounds() -> dict[str, str]:
+    """name -> the version after >= of every requirement in pyproject.toml that has one."""
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    reqs = list(meta["build-system"]["requires"]) + list(meta["project"]["dependencies"])
+    for extra in meta["project"]["optional-dependencies"].values():
+        reqs += extra
+    out = {}
+    for req in reqs:
+        m = re.fullmatch(r"([A-Za-z0-9_.-]+)(\[[^]]*\])?\s*(>=\s*([0-9.]+))?", req)
+        assert m, f"pyproject.toml: requirement {req!r} is not of the form name[extras]>=version"
+        if _name(m[1]) != "mivs" and m[4]:
+            out[_name(m[1])] = m[4]
+    return out
+
+
+def _pins() -> dict[str, str]:
+    out = {}
+    for line in (ROOT / ".ci" / "lowest.txt").read_text().splitlines():
+        line = line.split("#")[0].strip()
+        if line:
+            name, sep, version = line.partition("==")
+            assert sep, f".ci/lowest.txt: {line!r} is not name==version"
+            out[_name(name)] = version
+    return out
+
+
+def test_every_lower_bound_is_pinned_at_the_bound():
+    bounds, pins = _bounds(), _pins()
+    assert len(bounds) >= 15, bounds
+    for name, bound in bounds.items():
+        assert name in pins, f"{name}>={bound} is not in .ci/lowest.txt"
+        b, p = _version(bound), _version(pins[name])
+        # the first release at or above the bound: 5.0 -> 5.0.0.93, 3 -> 3.0.2
+        assert p[: len(b)] == b, f"{name}: pinned {pins[name]}, the bound is {bound}"
+
+
+def test_every_pin_is_a_bound_or_named_as_transitive():
+    extra = set(_pins()) - set(_bounds())
+    assert extra <= TRANSITIVE, f".ci/lowest.txt pins {sorted(extra - TRANSITIVE)}, which pyproject.toml does not bound"
+
+
+def test_ci_runs_the_suite_with_the_lower_bounds():
+    run = (ROOT / ".ci" / "run").read_text()
+    step = r"PIP_CONSTRAINT=\.ci/lowest\.txt pip install \"(\.\[[^]]*\])\" && python -m pytest$"
+    m = re.search(step, run, flags=re.M)
+    assert m, ".ci/run: no step installs with PIP_CONSTRAINT=.ci/lowest.txt and runs python -m pytest"
+    assert "test" in m[1] and "bench" in m[1], m[1]
