@@ -80,7 +80,7 @@ def main(argv=None) -> None:
     print("| MIServo construction, memory | ms | / MI + gradient | MI + gradient (ms) | page faults per construction |")
     print("|---|---|---|---|---|")
     for name, runs in rows.items():
-        ms, faults, ratio, grad = (statistics.median(x) for x in zip(*runs))
+        ms, faults, ratio, grad = (statistics.median(x) for x in zip(*runs, strict=True))
         print(f"| {name} | {ms:.2f} | {ratio:.1f}x | {grad:.3f} | {faults:.0f} |")
 
 

@@ -16,6 +16,7 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+from itertools import pairwise
 
 import cv2
 import mivs
@@ -44,11 +45,11 @@ def _rows(w: int, h: int, calls: int, rounds: int) -> list[str]:
     for _ in range(rounds):
         for p, law in laws.items():  # alternating, so both see the same machine
             build[p].append(median_ms(lambda p=p: mivs.CoarseToFineServo(ref, cam, pyramid=p), 3))
-            for k, (lv, finer) in enumerate(zip(law.levels, law.levels[1:])):
+            for k, (lv, finer) in enumerate(pairwise(law.levels)):
                 level[p][k].append(median_ms(lambda lv=lv, finer=finer: (
                     lv.velocity(img), finer.mutual_information(img)), calls))
     rows = []
-    for k, (plain, halved) in enumerate(zip(laws[False].levels[:-1], laws[True].levels[:-1])):
+    for k, (plain, halved) in enumerate(zip(laws[False].levels[:-1], laws[True].levels[:-1], strict=True)):
         a, b = min(level[False][k]), min(level[True][k])
         rows.append(f"| {w}x{h} | {k} ({plain.prefilter_sigma:g}) | {halved.pyramid} | {a:.3f} | {b:.3f} | "
                     f"{a / b:.2f} |")

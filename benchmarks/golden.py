@@ -88,7 +88,7 @@ def main(argv=None) -> int:
         print(f"golden.py: {len(runs)} tasks in {wall:.0f} s, digests in {args.write}")
         return 0
     keys = ("reason", "iterations", "sha256")
-    differ = [(a, b) for a, b in zip(runs, earlier["runs"]) if any(a[k] != b[k] for k in keys)]
+    differ = [(a, b) for a, b in zip(runs, earlier["runs"], strict=True) if any(a[k] != b[k] for k in keys)]
     print(f"golden.py: {len(runs)} tasks in {wall:.0f} s ({sum(r['task_s'] for r in runs):.1f} s of work, "
           f"{sum(r['task_s'] for r in earlier['runs']):.1f} s in the golden run): "
           f"{len(runs) - len(differ)} identical, {len(differ)} differ")

@@ -99,7 +99,7 @@ def figure(images, path: Path) -> None:
     fig, ax = plt.subplots(1, 4, figsize=(13, 2.9))
     for a, img, title in zip(ax, (desired, initial, final, checkerboard(desired, final)),
                              ("reference (map)", "start (satellite)", "final (satellite)",
-                              "map and final view, alternate tiles")):
+                              "map and final view, alternate tiles"), strict=True):
         a.imshow(img, cmap="gray", vmin=0, vmax=255)
         a.set_title(title, fontsize=10)
         a.axis("off")

@@ -162,7 +162,7 @@ def success_map(records, methods, textures, path) -> None:
     starts = list(REACH_STARTS)
     fig, axes = plt.subplots(1, len(methods), figsize=(3.2 * len(methods) + 1.5, 0.28 * len(textures) + 2.2),
                              squeeze=False, constrained_layout=True)
-    for ax, spec in zip(axes[0], methods):
+    for ax, spec in zip(axes[0], methods, strict=True):
         grid = np.full((len(textures), len(starts)), len(modes), dtype=float)
         for r in records:
             if r["method"] == spec and r["texture"] in textures:

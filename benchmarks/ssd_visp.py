@@ -35,7 +35,7 @@ def run(texture, options, max_iter):
     law = mivs.PhotometricServo(scene.render(w_T_cd), CAMERA, gain=30.0, **options)
     res = servo_loop(scene.render, law, w_T_c0, w_T_cd, dt=0.04, safety=SAFETY,
                      stop=StopRule(max_iter=max_iter, tol_t=3e-4, tol_r=0.03, stop_on_success=False))
-    for k, (et, er) in enumerate(zip(res.errors_t, res.errors_r)):
+    for k, (et, er) in enumerate(zip(res.errors_t, res.errors_r, strict=True)):
         if et < 3e-4 and er < 0.03:
             reach = k
             break

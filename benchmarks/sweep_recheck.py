@@ -57,7 +57,7 @@ def main(argv=None) -> None:
     reason = [o["reason"] == records[o["id"]]["reason"] for o in out]
     print(f"{len(out)} tasks ({args.method}, {args.size}, {args.workers} workers) in {time.perf_counter() - t0:.0f} s: "
           f"strict outcome equal on {sum(same)}, stop reason equal on {sum(reason)}")
-    for o, s, r in zip(out, same, reason):
+    for o, s, r in zip(out, same, reason, strict=True):
         if not (s and r):
             print(f"  {o['id']}: {records[o['id']]['reason']} -> {o['reason']}")
 

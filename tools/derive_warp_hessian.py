@@ -33,7 +33,7 @@ def inverse_motion():
 
 
 def main():
-    for name, f in zip(("gx", "gy"), inverse_motion()):
+    for name, f in zip(("gx", "gy"), inverse_motion(), strict=True):
         s = sp.series(f, e, 0, 3).removeO()
         first, second = sp.expand(s.coeff(e, 1)), sp.expand(s.coeff(e, 2))
         print(name, "first:", [sp.factor(sp.diff(first, a)) for a in TWIST])

@@ -82,7 +82,7 @@ for name, converged, start_m, final_mm, final_deg, iterations in rows:
 
 prof = cost_profiles(t=np.linspace(-0.1, 0.1, 11 if QUICK else 41))
 fig, ax = plt.subplots(1, 4, figsize=(15, 3))
-for a, c in zip(ax, CONDITIONS):
+for a, c in zip(ax, CONDITIONS, strict=True):
     for k in ("MI_64", "MI_8", "MI_final"):
         a.plot(prof[c]["t"], prof[c][k], label=k)
     a.set_title(c)

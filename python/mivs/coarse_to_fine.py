@@ -5,6 +5,8 @@ Both are additions to the paper built on ``MIServo`` levels (docs/math.md).
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import numpy as np
 
 from ._validate import as_count, as_flag, as_image, as_positive
@@ -157,7 +159,7 @@ class CoarseToFineServo:
         sigmas = tuple(as_positive(s, "sigmas") for s in sigmas)
         if len(sigmas) == 0:
             raise ValueError("sigmas: expected at least one prefilter width")
-        if any(a <= b for a, b in zip(sigmas, sigmas[1:])):
+        if any(a <= b for a, b in pairwise(sigmas)):
             raise ValueError(f"sigmas: expected prefilter widths widest first, each narrower, got {sigmas}")
         as_flag(debias, "debias")
         as_flag(debias_coarse, "debias_coarse")
@@ -174,7 +176,7 @@ class CoarseToFineServo:
         options = {"depth": depth, "gain": gain, "mask": mask, "intensity_range": fixed_range, "hessian": hessian}
         self.levels: list[MIServo] = []
         self.skipped_sigmas: list[float] = []
-        for s, n in zip(sigmas[:-1], halvings):
+        for s, n in zip(sigmas[:-1], halvings, strict=True):
             try:
                 self.levels.append(MIServo(ref, camera, prefilter_sigma=s, damping=damping, debias=debias_coarse,
                                            bins=coarse_bins, pyramid=n, **options))
@@ -217,7 +219,7 @@ class CoarseToFineServo:
             return "ratio"
         if self.peak_window is not None and ratio >= self.peak_floor:
             past = self._finer_ratios[-self.peak_window - 1:]
-            if len(past) == self.peak_window + 1 and all(b < a for a, b in zip(past, past[1:])):
+            if len(past) == self.peak_window + 1 and all(b < a for a, b in pairwise(past)):
                 return "peak"
         return None
 

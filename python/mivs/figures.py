@@ -129,7 +129,7 @@ def write_figures(out_dir, texture=None) -> dict:
     d = derivative_profiles(texture)
     concave, ascent = _domain(d["concave"], d["t"]), _domain(d["ascent"], d["t"])
     fig, ax = plt.subplots(3, 1, figsize=(7, 8), sharex=True, constrained_layout=True)
-    for a, key, title in zip(ax, ("MI", "gradient", "hessian"), ("MI", "dMI/dvx", "d2MI/dvx2")):
+    for a, key, title in zip(ax, ("MI", "gradient", "hessian"), ("MI", "dMI/dvx", "d2MI/dvx2"), strict=True):
         a.axvspan(*ascent, color="skyblue", alpha=0.4, label="gradient ascent converges")
         a.axvspan(*concave, color="purple", alpha=0.3, label="concave (Newton)")
         a.plot(d["t"], d[key], "k")

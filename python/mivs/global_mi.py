@@ -170,7 +170,7 @@ class GlobalMIServo:
         fine = np.array([0.01 * self.depth, 0.01 * self.depth, 0.01, 0.005, 0.005, 0.005])
         stay = np.array([[0.0, 0.0, math.log(self.depth), 0.0, 0.0, 0.0]])  # the camera already at the goal
         stages = ((coarse, wide, 4), (coarse, wide / 4, 8), (track, wide / 8, 10), (160, fine, 12))
-        for keep, (width, steps, rounds) in zip(self.search.keeps, stages):
+        for keep, (width, steps, rounds) in zip(self.search.keeps, stages, strict=True):
             p, s = self._keep(p, s, keep)
             if len(p) == 0:
                 return None

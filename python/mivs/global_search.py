@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import pairwise
 
 import cv2
 import numpy as np
@@ -159,7 +160,7 @@ class GlobalSearch:
             raise ValueError(f"distances: expected positive factors of the depth, got {self.distances}")
         k = tuple(self.keeps) if isinstance(self.keeps, (tuple, list)) else ()
         if (len(k) != 4 or any(not isinstance(n, (int, np.integer)) or n < 1 for n in k)
-                or any(a < b for a, b in zip(k, k[1:]))):
+                or any(a < b for a, b in pairwise(k))):
             raise ValueError(f"keeps: expected 4 non-increasing positive integers, got {self.keeps}")
 
     def grid(self, depth: float, half_width: float, half_height: float) -> np.ndarray:

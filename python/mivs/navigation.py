@@ -150,7 +150,7 @@ def run_navigation(cfg: NavigationConfig, progress=None, on_start=None) -> dict:
     try:
         pose = scene.start(poses[0])
         trajectory.append(pose[:3, 3].copy())
-        for k, (goal, ref) in enumerate(zip(poses, refs)):
+        for k, (goal, ref) in enumerate(zip(poses, refs, strict=True)):
             last = k == len(poses) - 1
             if cfg.method == "ssd":
                 law = PhotometricServo(ref, camera, depth=cfg.height, gain=cfg.gain)

@@ -80,7 +80,7 @@ def plot_comparison_summary(summary: dict, path) -> Path:
     methods = [m for m in summary if m != "config"]
     fig, ax = plt.subplots(1, 3, figsize=(13, 0.45 * len(methods) + 1.4), constrained_layout=True, sharey=True)
     for a, key, label in zip(ax, ("final_error_t_m", "path_length_m", "geodesic_integral_m2"),
-                             ("final error (m)", "path length (m)", "geodesic integral (m^2)")):
+                             ("final error (m)", "path length (m)", "geodesic integral (m^2)"), strict=True):
         vals = [summary[m][key] for m in methods]
         a.barh(methods, vals, color=["g" if summary[m]["converged"] else "r" for m in methods])
         a.set(title=label)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 
@@ -22,7 +22,7 @@ from .geometry import _expm, _pose_error, _relative_error, _rotation_vector
 __all__ = ["Safety", "ServoResult", "Status", "StopRule", "TaskStopped", "servo_loop", "trajectory_metrics"]
 
 
-class Status(str, Enum):
+class Status(StrEnum):
     """How a servo loop ended (``ServoResult.status``); ``ServoResult.reason`` says it in words."""
 
     TOLERANCE = "tolerance"  # the pose error fell below the tolerance (stop_on_success)
@@ -35,9 +35,6 @@ class Status(str, Enum):
     LAW_FAILURE = "law failure"  # the law's failure rule (e.g. MI collapse)
     SINGULAR = "singular"  # the law's linear system had no solution
     NON_FINITE = "non-finite"  # a velocity, cost or pose that is NaN or inf
-
-    def __str__(self) -> str:
-        return self.value
 
 
 class TaskStopped(RuntimeError):
@@ -92,7 +89,7 @@ class Safety:
     def inside(self, position) -> bool:
         if self.workspace is None:
             return True
-        return all(lo <= p <= hi for p, (lo, hi) in zip(position, self.workspace))
+        return all(lo <= p <= hi for p, (lo, hi) in zip(position, self.workspace, strict=True))
 
 
 @dataclass(frozen=True)

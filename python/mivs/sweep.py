@@ -138,7 +138,7 @@ def run_order(tasks: list[dict], seed: int) -> list[dict]:
     for rz in rz_values:
         ids = [t["id"] for t in tasks if t["rz0"] == rz]
         perm = np.random.default_rng(int(seed)).permutation(len(ids))
-        rank.update({tid: int(r) for tid, r in zip(ids, perm)})
+        rank.update({tid: int(r) for tid, r in zip(ids, perm, strict=True)})
     rz_index = {rz: i for i, rz in enumerate(rz_values)}
     return sorted(tasks, key=lambda t: (rank[t["id"]], rz_index[t["rz0"]]))
 

@@ -204,7 +204,7 @@ def test_results_are_bit_identical_across_calls(images, cam):
     first = (servo.velocity(a), servo.hessian(a), servo.mutual_information(a))
     for _ in range(3):
         again = (servo.velocity(a), servo.hessian(a), servo.mutual_information(a))
-        for x, y in zip(first, again):
+        for x, y in zip(first, again, strict=True):
             assert np.array_equal(x, y)
 
 

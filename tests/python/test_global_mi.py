@@ -87,11 +87,11 @@ def test_the_batch_equals_single_calls_exactly(rng, pair):
     batch = _core.warped_mutual_information(image, reference, hs, bins=6)
     for i in (0, 7, 39):
         one = _core.warped_mutual_information(image, reference, hs[i:i + 1], bins=6)
-        assert all(o[0] == b[i] for o, b in zip(one, batch))
+        assert all(o[0] == b[i] for o, b in zip(one, batch, strict=True))
     # the order of the candidates changes nothing
     perm = rng.permutation(40)
     permuted = _core.warped_mutual_information(image, reference, hs[perm], bins=6)
-    assert all(np.array_equal(p, b[perm]) for p, b in zip(permuted, batch))
+    assert all(np.array_equal(p, b[perm]) for p, b in zip(permuted, batch, strict=True))
 
 
 @pytest.mark.parametrize("path", [p for p in _core.SUPPORTED if p != "portable"])
@@ -100,7 +100,7 @@ def test_warped_mi_equals_the_portable_path(rng, pair, path):
     hs = _homographies(rng, 20)
     fast = _core.load(path).warped_mutual_information(image, reference, hs)
     slow = _core.load("portable").warped_mutual_information(image, reference, hs)
-    for f, s in zip(fast, slow):
+    for f, s in zip(fast, slow, strict=True):
         np.testing.assert_allclose(f, s, rtol=1e-12, atol=1e-15)
 
 

@@ -69,7 +69,7 @@ def test_mi_kernel_equals_the_portable_path(rng, path, bins, with_mask):
             _close(f.value, s.value)
             _close(f.gradient, s.gradient)
             _close(f.hessian, s.hessian)
-        for a, b in zip(fast.histogram(img), slow.histogram(img)):
+        for a, b in zip(fast.histogram(img), slow.histogram(img), strict=True):
             _close(a, b)
 
 
@@ -89,7 +89,7 @@ def test_generic_terms_and_photometric_kernel_equal_the_portable_path(rng, path)
     cam = {"px": 100.0, "py": 100.0, "u0": 39.5, "v0": 29.5, "depth": 1.0, "border": 3}
     pf, ps = fast.PhotometricKernel(ref, None, **cam), slow.PhotometricKernel(ref, None, **cam)
     _close(pf.cost(img), ps.cost(img))
-    for a, b in zip(pf.terms(img, with_normal=True), ps.terms(img, with_normal=True)):
+    for a, b in zip(pf.terms(img, with_normal=True), ps.terms(img, with_normal=True), strict=True):
         _close(a, b)
 
 

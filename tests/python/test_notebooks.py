@@ -26,7 +26,7 @@ def test_notebooks_are_what_the_generator_writes(tmp_path):
     generator.main(tmp_path)
     written = sorted(tmp_path.glob("*.ipynb"))
     assert [p.name for p in written] == [p.name for p in NOTEBOOKS]
-    for new, old in zip(written, NOTEBOOKS):
+    for new, old in zip(written, NOTEBOOKS, strict=True):
         assert nbformat.read(new, as_version=4) == nbformat.read(old, as_version=4), (
             f"{old.name}: differs from what tools/make_notebooks.py writes")
 

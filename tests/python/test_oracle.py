@@ -53,7 +53,7 @@ def test_warp_hessian_matches_finite_differences_of_the_exact_warp(rng):
 
 
 def _exact_warp_hessian(x, y, z):
-    pairs = [_core.warp_hessian(xi, yi, z) for xi, yi in zip(x, y)]
+    pairs = [_core.warp_hessian(xi, yi, z) for xi, yi in zip(x, y, strict=True)]
     return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
 
 

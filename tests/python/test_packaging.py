@@ -2,9 +2,8 @@
 .ci/run installs those and runs the test suite with them: no bound goes untested."""
 
 import re
-from pathlib import Path
-
 import tomllib
+from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 # pinned in .ci/lowest.txt without being a dependency of ours (the file says why)

@@ -116,7 +116,8 @@ def test_the_rendered_image_does_not_depend_on_opencvs_thread_count(camera):
     finally:
         cv2.setNumThreads(threads)
     for run in images[1:]:
-        assert all(np.array_equal(a, a0) and np.array_equal(m, m0) for (a, m), (a0, m0) in zip(run, images[0]))
+        assert all(np.array_equal(a, a0) and np.array_equal(m, m0)
+                   for (a, m), (a0, m0) in zip(run, images[0], strict=True))
 
 
 def test_a_ray_almost_parallel_to_the_plane_sees_the_background(camera, coffee):

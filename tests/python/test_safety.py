@@ -117,7 +117,7 @@ def test_results_do_not_depend_on_opencv_threads():
             out.append((servo.velocity(img), servo.hessian_at_desired, mivs.prefilter(img)))
     finally:
         cv2.setNumThreads(before)
-    for a, b in zip(*out):
+    for a, b in zip(*out, strict=True):
         assert np.array_equal(a, b)
 
 

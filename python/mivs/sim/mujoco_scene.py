@@ -158,7 +158,7 @@ class GantryScene:
         q = np.array([p[0], p[1], p[2], np.arctan2(r[1, 0], r[0, 0]), pitch, np.arctan2(r[2, 1], r[2, 2])])
         outside = (q < self._lo) | (q > self._hi)
         if outside.any():
-            names = ", ".join(n for n, o in zip(JOINTS, outside) if o)
+            names = ", ".join(n for n, o in zip(JOINTS, outside, strict=True) if o)
             raise JointLimitError(f"pose outside the gantry's range (joints {names})")
         self.data.qpos[self._qadr] = q
         self._kinematics()
@@ -195,7 +195,7 @@ class GantryScene:
             d.qpos[self._qadr] = np.clip(q, self._lo, self._hi)
             self._kinematics()
             if hit.any():
-                names = ", ".join(n for n, o in zip(JOINTS, hit) if o)
+                names = ", ".join(n for n, o in zip(JOINTS, hit, strict=True) if o)
                 raise JointLimitError(f"joint limit reached ({names})")
 
     # -- perturbations ----------------------------------------------------------------
