@@ -11,7 +11,10 @@ from importlib import metadata as _metadata
 # a backend the user chose is kept.
 _os.environ.setdefault("MUJOCO_GL", "egl")
 
+import cv2 as _cv2  # noqa: E402
+
 from . import _core  # noqa: E402
+from ._versions import require as _require  # noqa: E402
 from .camera import CameraIntrinsics  # noqa: E402
 from .coarse_to_fine import AdaptiveGainServo, CoarseToFineServo
 from .geometry import expm_twist, pose_error, pose_from_offset
@@ -20,6 +23,11 @@ from .information import mutual_information, mutual_information_256, prefilter
 from .mi import MIServo
 from .photometric import PhotometricServo
 from .servo import Status
+
+_require(_cv2, "opencv-python-headless",
+         "OpenCV 4's remap rounds positions to 1/32 pixel, so its images and results differ. If another "
+         "OpenCV package (opencv-python, opencv-contrib-python) shares the environment, uninstall every "
+         "opencv-* package, then pip install -U opencv-python-headless")
 
 __version__ = _metadata.version("mivs")  # the one place it is written: pyproject.toml
 

@@ -1,9 +1,15 @@
 """The lower bounds that pyproject.toml declares are the versions .ci/lowest.txt pins, and
-.ci/run installs those and runs the test suite with them: no bound goes untested."""
+.ci/run installs those and runs the test suite with them: no bound goes untested. An OpenCV or
+MuJoCo older than its bound that is imported all the same is named at import."""
 
+import os
 import re
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 # pinned in .ci/lowest.txt without being a dependency of ours (the file says why)
@@ -65,3 +71,44 @@ def test_ci_runs_the_suite_with_the_lower_bounds():
     m = re.search(step, run, flags=re.M)
     assert m, ".ci/run: no step installs with PIP_CONSTRAINT=.ci/lowest.txt and runs python -m pytest"
     assert "test" in m[1] and "bench" in m[1], m[1]
+
+
+def _last_error_line(code: str) -> str:
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**os.environ, "MUJOCO_GL": "egl"}, timeout=120)
+    assert out.returncode != 0, (code, out.stdout)
+    return out.stderr.strip().splitlines()[-1]
+
+
+def test_an_opencv_older_than_the_bound_is_named_at_import():
+    last = _last_error_line("import cv2; cv2.__version__ = '4.14.0'; import mivs")
+    assert last.startswith("ImportError: mivs needs cv2 5.0 or newer (opencv-python-headless), found 4.14.0 at "), last
+    assert "1/32 pixel" in last and "opencv-python-headless" in last.rpartition(":")[2], last
+
+
+def test_a_mujoco_older_than_the_bound_is_named_at_import():
+    pytest.importorskip("mujoco")
+    last = _last_error_line("import mujoco; mujoco.__version__ = '3.8.0'; import mivs.sim.mujoco_scene")
+    assert last.startswith("ImportError: mivs needs mujoco 3.9 or newer (mujoco), found 3.8.0 at "), last
+    assert "MjVfs" in last, last
+
+
+def test_the_bounds_checked_at_import_are_those_of_pyproject():
+    from mivs import _versions
+
+    bounds = _bounds()
+    for name in ("opencv-python-headless", "mujoco"):
+        assert _versions.minimum(name) == _version(bounds[name]), name
+    with pytest.raises(LookupError, match="no lower bound"):
+        _versions.minimum("ninja")  # a requirement without one
+
+
+def test_a_release_is_the_leading_numbers_of_a_version():
+    from mivs._versions import release
+
+    assert release("4.14.0") == (4, 14, 0)
+    assert release("5.0.0.93") == (5, 0, 0, 93)
+    assert release("3.9.0rc1") == (3, 9, 0)
+    assert release("4.10.0-dev") == (4, 10, 0)
+    assert release("") == ()
+    assert release("4.14.0") < (5, 0) <= release("5.0.0.93")

@@ -33,6 +33,7 @@ from .._validate import (  # noqa: E402
     as_seed,
     as_vector6,
 )
+from .._versions import require  # noqa: E402
 from ..camera import CameraIntrinsics  # noqa: E402
 from .common import NOISE_SIGMA, PERTURBATIONS, SCENES  # noqa: E402
 from .mjcf import _LAMP_HEIGHT, _lamp_position, _png, _scene_xml, drape_heights  # noqa: E402
@@ -42,6 +43,7 @@ try:
     import mujoco
 except ImportError as exc:  # pragma: no cover - depends on the installation
     raise ImportError("mivs.sim.mujoco_scene needs MuJoCo: pip install 'mivs[sim]'") from exc
+require(mujoco, "mujoco", "the scene is built with mujoco.MjVfs; pip install -U 'mivs[sim]'")
 
 __all__ = ["PERTURBATIONS", "SCENES", "GantryScene", "JointLimitError", "S_CV"]
 
