@@ -10,6 +10,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from mivs._versions import release
 
 ROOT = Path(__file__).resolve().parents[2]
 # pinned in .ci/lowest.txt without being a dependency of ours (the file says why)
@@ -18,10 +19,6 @@ TRANSITIVE = {"pyparsing"}
 
 def _name(s: str) -> str:
     return re.sub(r"[-_.]+", "-", s).lower()
-
-
-def _version(s: str) -> tuple[int, ...]:
-    return tuple(int(p) for p in s.split("."))
 
 
 def _bounds() -> dict[str, str]:
@@ -55,7 +52,7 @@ def test_every_lower_bound_is_pinned_at_the_bound():
     assert len(bounds) >= 15, bounds
     for name, bound in bounds.items():
         assert name in pins, f"{name}>={bound} is not in .ci/lowest.txt"
-        b, p = _version(bound), _version(pins[name])
+        b, p = release(bound), release(pins[name])
         # the first release at or above the bound: 5.0 -> 5.0.0.93, 3 -> 3.0.2
         assert p[: len(b)] == b, f"{name}: pinned {pins[name]}, the bound is {bound}"
 
@@ -98,14 +95,12 @@ def test_the_bounds_checked_at_import_are_those_of_pyproject():
 
     bounds = _bounds()
     for name in ("opencv-python-headless", "mujoco"):
-        assert _versions.minimum(name) == _version(bounds[name]), name
+        assert _versions.minimum(name) == release(bounds[name]), name
     with pytest.raises(LookupError, match="no lower bound"):
         _versions.minimum("ninja")  # a requirement without one
 
 
 def test_a_release_is_the_leading_numbers_of_a_version():
-    from mivs._versions import release
-
     assert release("4.14.0") == (4, 14, 0)
     assert release("5.0.0.93") == (5, 0, 0, 93)
     assert release("3.9.0rc1") == (3, 9, 0)
