@@ -1,6 +1,7 @@
-"""The lower bounds that pyproject.toml declares are the versions .ci/lowest.txt pins, and
-.ci/run installs those and runs the test suite with them: no bound goes untested. An OpenCV or
-MuJoCo older than its bound that is imported all the same is named at import."""
+"""Every requirement in pyproject.toml has a lower bound, the versions .ci/lowest.txt pins, and
+.ci/run installs those and runs the test suite with them: no bound goes untested. The Pythons
+the classifiers name are the ones .ci/run tests. An OpenCV or MuJoCo older than its bound that
+is imported all the same is named at import."""
 
 import os
 import re
@@ -21,9 +22,13 @@ def _name(s: str) -> str:
     return re.sub(r"[-_.]+", "-", s).lower()
 
 
+def _meta() -> dict:
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())
+
+
 def _bounds() -> dict[str, str]:
-    """name -> the version after >= of every requirement in pyproject.toml that has one."""
-    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    """name -> the version after >= of every requirement in pyproject.toml (mivs's own extras aside)."""
+    meta = _meta()
     reqs = list(meta["build-system"]["requires"]) + list(meta["project"]["dependencies"])
     for extra in meta["project"]["optional-dependencies"].values():
         reqs += extra
@@ -31,7 +36,8 @@ def _bounds() -> dict[str, str]:
     for req in reqs:
         m = re.fullmatch(r"([A-Za-z0-9_.-]+)(\[[^]]*\])?\s*(>=\s*([0-9.]+))?", req)
         assert m, f"pyproject.toml: requirement {req!r} is not of the form name[extras]>=version"
-        if _name(m[1]) != "mivs" and m[4]:
+        if _name(m[1]) != "mivs":
+            assert m[4], f"pyproject.toml: {req!r} has no lower bound, so no version of it is tested"
             out[_name(m[1])] = m[4]
     return out
 
@@ -49,7 +55,7 @@ def _pins() -> dict[str, str]:
 
 def test_every_lower_bound_is_pinned_at_the_bound():
     bounds, pins = _bounds(), _pins()
-    assert len(bounds) >= 15, bounds
+    assert len(bounds) >= 19, bounds
     for name, bound in bounds.items():
         assert name in pins, f"{name}>={bound} is not in .ci/lowest.txt"
         b, p = release(bound), release(pins[name])
@@ -68,6 +74,20 @@ def test_ci_runs_the_suite_with_the_lower_bounds():
     m = re.search(step, run, flags=re.M)
     assert m, ".ci/run: no step installs with PIP_CONSTRAINT=.ci/lowest.txt and runs python -m pytest"
     assert "test" in m[1] and "bench" in m[1], m[1]
+
+
+def test_ci_tests_every_python_the_classifiers_name():
+    meta = _meta()
+    named = sorted(release(c.rpartition("::")[2].strip()) for c in meta["project"]["classifiers"]
+                   if re.fullmatch(r"Programming Language :: Python :: 3\.\d+", c))
+    floor = release(re.fullmatch(r">=\s*([0-9.]+)", meta["project"]["requires-python"])[1])
+    assert named and named[0] == floor, (named, floor)
+    # the floor is the machine's python3, which runs every other step; the newer ones get a loop
+    loop = re.search(r"^for version in ([0-9. ]+); do\n(.*?)^done$", (ROOT / ".ci" / "run").read_text(),
+                     flags=re.M | re.S)
+    assert loop, ".ci/run: no loop over the newer Pythons"
+    assert sorted(release(v) for v in loop[1].split()) == named[1:], (loop[1], named)
+    assert re.search(r'^\s*pip install "\.\[test\]" && python -m pytest$', loop[2], flags=re.M), loop[2]
 
 
 def _last_error_line(code: str) -> str:
@@ -97,7 +117,7 @@ def test_the_bounds_checked_at_import_are_those_of_pyproject():
     for name in ("opencv-python-headless", "mujoco"):
         assert _versions.minimum(name) == release(bounds[name]), name
     with pytest.raises(LookupError, match="no lower bound"):
-        _versions.minimum("ninja")  # a requirement without one
+        _versions.minimum("pyparsing")  # not a requirement of mivs
 
 
 def test_a_release_is_the_leading_numbers_of_a_version():
