@@ -308,7 +308,10 @@ class HistogramPass {
   alignas(64) Scalar t_buf_[kChunk];
 #else
   alignas(64) int pair_[kChunk];
-  alignas(64) Scalar u0_[kChunk], u1_[kChunk], u2_[kChunk], u3_[kChunk], w_[4 * kChunk], ibar_[kChunk];
+  alignas(64) Scalar u0_[kChunk], u1_[kChunk], u2_[kChunk], u3_[kChunk], ibar_[kChunk];
+#if !defined(__AVX2__)
+  alignas(64) Scalar w_[4 * kChunk];  ///< the reference's weights of the chunk (AVX-512 forms them in registers)
+#endif
 #endif
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
   /// add_group's queues: the pixels not in the chunk's first window, then not in the queue's
