@@ -10,6 +10,11 @@ set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+# GCC contracts a * b + c into fused multiply-adds where the instruction set has them
+# (-ffp-contract=fast, its default for C++ even under -std=c++17); every recorded result was
+# made so, and the flag keeps it so. Clang's default contracts only within an expression, so
+# its avx2 and avx512 modules round a few results differently (docs/performance.md).
+add_compile_options($<$<CXX_COMPILER_ID:GNU>:-ffp-contract=fast>)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
@@ -20,7 +25,7 @@ if(MIVS_SANITIZE)
 endif()
 
 if(MIVS_PYTHON)
-  find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+  find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
 endif()
 # Eigen: a system copy when there is one, else the cmeel-eigen wheel (a build requirement).
 find_package(Eigen3 3.4 QUIET NO_MODULE)

@@ -1,16 +1,19 @@
 """Every instruction-set path this CPU runs gives the portable path's results.
 
-The paths sum in the same order (kLanes partial sums, added in a fixed order) and the
-build contracts no a * b + c into a fused multiply-add behind the code's back, so what
-differs is only where a path uses FMA intrinsics: results agree to 1e-12 (relative), far
-below the 1e-10 the kernel is held to against the NumPy oracle.
+The paths sum in the same order (kLanes partial sums, added in a fixed order), so what
+differs is only where a path uses fused multiply-adds (its FMA intrinsics, and the a * b + c
+that the compiler contracts where the instruction set has FMA: GCC's -ffp-contract=fast):
+results agree to 1e-12 (relative), far below the 1e-10 the kernel is held to against the
+NumPy oracle. The paths the CPU runs are those its flags in /proc/cpuinfo give.
 """
 
 import importlib.util
 import os
+import platform
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -39,6 +42,22 @@ def test_the_path_in_use_is_the_forced_one_or_the_best_one_the_cpu_runs():
     assert _core.PATH == (os.environ.get("MIVS_KERNEL_PATH") or _core.SUPPORTED[0])
     assert _core.load().kernel_path == _core.PATH
     assert set(_core.SUPPORTED) <= set(_core.BUILT)
+
+
+# the x86-64 psABI's levels as Linux names their features in /proc/cpuinfo (pni: SSE3, abm: LZCNT);
+# Linux lists AVX and AVX-512 only where the kernel saves their registers
+X86_64_V3_FLAGS = {"pni", "ssse3", "cx16", "sse4_1", "sse4_2", "popcnt", "lahf_lm", "fma", "movbe", "avx", "f16c",
+                   "bmi1", "avx2", "bmi2", "abm"}
+X86_64_V4_FLAGS = X86_64_V3_FLAGS | {"avx512f", "avx512dq", "avx512cd", "avx512bw", "avx512vl"}
+
+
+@pytest.mark.skipif(platform.system() != "Linux" or platform.machine() != "x86_64",
+                    reason="the oracle is Linux's /proc/cpuinfo on x86-64")
+def test_the_paths_the_cpu_runs_are_those_its_flags_give():
+    lines = [line for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("flags")]
+    flags = set.intersection(*(set(line.partition(":")[2].split()) for line in lines))
+    expected = [path for path, need in (("avx512", X86_64_V4_FLAGS), ("avx2", X86_64_V3_FLAGS)) if need <= flags]
+    assert _core.load("portable").cpu_paths() == [*expected, "portable"], sorted(X86_64_V4_FLAGS - flags)
 
 
 def test_a_path_the_cpu_cannot_run_or_an_unknown_one_is_refused():
