@@ -28,17 +28,18 @@ void bind_warped(py::module_& m);
 namespace {
 
 #if defined(MIVS_X86_64)
-/// Whether the CPU and its OS give every feature of the x86-64 microarchitecture level `level`
-/// (3: the avx2 path's -march=x86-64-v3, 4: the avx512 path's x86-64-v4), as the x86-64 psABI
-/// lists them, from CPUID and XCR0. GCC's __builtin_cpu_supports("x86-64-v3") reads the same
-/// bits; clang 14 knows no level names (nor lzcnt, movbe or f16c), so both compilers read them here.
-bool has_x86_64_level(int level) {
+/// The highest x86-64 microarchitecture level whose every feature the CPU and its OS give, of
+/// 3 (the avx2 path's -march=x86-64-v3) and 4 (the avx512 path's x86-64-v4); 0 below 3. The
+/// features as the x86-64 psABI lists them, from CPUID and XCR0. GCC's
+/// __builtin_cpu_supports("x86-64-v3") reads the same bits; clang 14 knows no level names (nor
+/// lzcnt, movbe or f16c), so both compilers read them here.
+int x86_64_level() {
   unsigned eax = 0, ebx = 0, ecx = 0, edx = 0;
-  if (__get_cpuid(1, &eax, &ebx, &ecx, &edx) == 0) return false;
+  if (__get_cpuid(1, &eax, &ebx, &ecx, &edx) == 0) return 0;
   const unsigned ecx1 = ecx;
-  if (__get_cpuid_count(7, 0, &eax, &ebx, &ecx, &edx) == 0) return false;
+  if (__get_cpuid_count(7, 0, &eax, &ebx, &ecx, &edx) == 0) return 0;
   const unsigned ebx7 = ebx;
-  if (__get_cpuid(0x80000001u, &eax, &ebx, &ecx, &edx) == 0) return false;
+  if (__get_cpuid(0x80000001u, &eax, &ebx, &ecx, &edx) == 0) return 0;
   const unsigned ecx81 = ecx;
   const auto all = [](unsigned reg, std::initializer_list<int> bits) {
     for (const int b : bits) {
@@ -50,16 +51,15 @@ bool has_x86_64_level(int level) {
   // v3: FMA 12, MOVBE 22, OSXSAVE 27, AVX 28, F16C 29 (leaf 1 ECX), BMI1 3, AVX2 5, BMI2 8 (leaf 7
   // EBX), LZCNT 5 (leaf 0x80000001 ECX)
   if (!all(ecx1, {0, 9, 13, 19, 20, 23, 12, 22, 27, 28, 29}) || !all(ebx7, {3, 5, 8}) || !all(ecx81, {0, 5})) {
-    return false;
+    return 0;
   }
   unsigned lo = 0, hi = 0;  // XCR0, which OSXSAVE above says the OS lets us read
   __asm__ volatile("xgetbv" : "=a"(lo), "=d"(hi) : "c"(0u));
   (void)hi;
-  if ((lo & 0x6u) != 0x6u) return false;  // the OS saves the XMM and YMM registers
-  if (level < 4) return true;
+  if ((lo & 0x6u) != 0x6u) return 0;  // the OS saves the XMM and YMM registers
   // v4: AVX512F 16, AVX512DQ 17, AVX512CD 28, AVX512BW 30, AVX512VL 31 (leaf 7 EBX); the OS saves
   // the opmask and ZMM registers too
-  return all(ebx7, {16, 17, 28, 30, 31}) && (lo & 0xe6u) == 0xe6u;
+  return (all(ebx7, {16, 17, 28, 30, 31}) && (lo & 0xe6u) == 0xe6u) ? 4 : 3;
 }
 #endif
 
@@ -68,8 +68,9 @@ bool has_x86_64_level(int level) {
 std::vector<std::string> cpu_paths() {
   std::vector<std::string> paths;
 #if defined(MIVS_X86_64)
-  if (has_x86_64_level(4)) paths.emplace_back("avx512");
-  if (has_x86_64_level(3)) paths.emplace_back("avx2");
+  const int level = x86_64_level();
+  if (level >= 4) paths.emplace_back("avx512");
+  if (level >= 3) paths.emplace_back("avx2");
 #endif
   paths.emplace_back("portable");
   return paths;
